@@ -1,0 +1,43 @@
+# The two set-up commands: `make demo` and `make test`. Each creates .venv if it is missing,
+# installs the package into it, and runs with ROS discovery kept on this host.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+OUT ?=
+
+# ROS 2 discovery must never leave this machine (Fast DDS multicasts by default).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= 42
+export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+export MUJOCO_GL ?= egl
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: demo test install bench lint clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(VENV)/.installed: setup.py setup.cfg package.xml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[ros,test,sim]'
+	touch $@
+
+install: $(VENV)/.installed
+
+demo: install
+	$(BIN)/bcr-hop demo $(if $(OUT),--out $(OUT))
+
+test: install
+	$(BIN)/python -m pytest -q test
+
+bench: install
+	$(BIN)/python benchmarks/bench_plan.py
+	$(BIN)/python benchmarks/bench_ik.py
+	$(BIN)/python benchmarks/bench_node.py
+
+lint: install
+	$(BIN)/ruff check bcr_hop_planner test benchmarks
+
+clean:
+	rm -rf build install log *.egg-info .pytest_cache

@@ -1,0 +1,323 @@
+"""Frozen, validated inputs of the planner: hop parameters, foot geometry, start state, goal.
+
+Every dataclass here validates itself in ``__post_init__`` and raises
+:class:`~bcr_hop_planner.exceptions.ConfigError` naming the bad value. Vectors are stored as
+read-only float64 numpy arrays (copies of what was passed in), so a caller can never alias or
+mutate the planner's inputs.
+
+Frames and units: the world frame is right-handed with z up; positions [m], velocities [m/s],
+accelerations [m/s^2], angles [rad], times [s] measured from the start of the hop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from bcr_hop_planner.exceptions import ConfigError
+
+VERTICAL_MODES = ('default', 'paper')
+ZMP_MODES = ('constrained', 'closed_form')
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError) as exn:
+        raise ConfigError(f'{name} must be a number, got {value!r}') from exn
+    if not math.isfinite(value):
+        raise ConfigError(f'{name} must be finite, got {name}={value}')
+    return value
+
+
+def as_vector(name: str, value: Any, size: int) -> np.ndarray:
+    """Return a read-only finite float64 copy of ``value`` with ``size`` entries.
+
+    Args:
+        name: Name used in the error message.
+        value: Anything ``np.asarray`` accepts.
+        size: Required number of entries.
+
+    Returns:
+        A read-only 1-D array.
+
+    Raises:
+        ConfigError: Wrong shape, non-numeric, NaN or inf entries.
+    """
+    try:
+        array = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exn:
+        raise ConfigError(f'{name} must be {size} numbers, got {value!r}') from exn
+    if array.shape != (size,):
+        raise ConfigError(f'{name} must have {size} entries, got {array.shape[0]}: {value!r}')
+    if not np.all(np.isfinite(array)):
+        raise ConfigError(f'{name} must be finite, got {name}={array.tolist()}')
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class HopParams:
+    """Timing, heights and BCR weights of one hop (Sec. II and IV of the paper).
+
+    Heights are measured from the ground under the relevant support: ``z1`` from the take-off
+    ground, ``z2`` and ``zT`` from the landing ground, so the same parameters work on a step.
+
+    Attributes:
+        T1: Lift-off time [s], > 0.
+        T2: Landing time [s], > T1.
+        T: End of the hop (end of the landing support phase) [s], > T2.
+        z1: COM height above the take-off ground at lift-off [m].
+        z2: COM height above the landing ground at landing [m].
+        zT: COM height above the landing ground at the end of the hop [m].
+        beta: ZMP convergence rate of eq. 13 relative to omega [-], > 0 and != 1.
+        q: Diagonal of the relaxation weight Q of eq. 19 (xZ0, xZT, xT, vT/wT) [-], all > 0.
+        lift_height: Foot lift height hK during flight, above the higher ground [m], >= 0.
+        gravity: Gravity acceleration g [m/s^2], > 0.
+        zmp_margin: Distance the planned ZMP keeps inside the support polygon [m], >= 0.
+        fz_margin: Minimum of z'' + g away from lift-off and landing in the default vertical
+            profile [m/s^2], >= 0.
+        vertical_mode: ``'default'`` (never pulls on the ground) or ``'paper'`` (the quartic).
+        zmp_mode: ``'constrained'`` (QP with the ZMP inside the support polygon, OSQP) or
+            ``'closed_form'`` (eq. 20 as printed).
+        landing_correction: Iterate the plan so that the re-integrated COM ends on the goal.
+        rkg_steps_per_phase: Runge-Kutta-Gill steps in each support phase (eq. 4 re-integration).
+    """
+
+    T1: float = 0.2
+    T2: float = 0.3
+    T: float = 0.5
+    z1: float = 0.27
+    z2: float = 0.28
+    zT: float = 0.27
+    beta: float = 1.5
+    q: tuple[float, float, float, float] = (1.0, 2.0, 0.2, 0.1)
+    lift_height: float = 0.02
+    gravity: float = 9.8
+    zmp_margin: float = 0.005
+    fz_margin: float = 0.5
+    vertical_mode: str = 'default'
+    zmp_mode: str = 'constrained'
+    landing_correction: bool = True
+    rkg_steps_per_phase: int = 100
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise ConfigError naming the first bad one."""
+        for name in ('T1', 'T2', 'T', 'z1', 'z2', 'zT', 'beta', 'lift_height', 'gravity',
+                     'zmp_margin', 'fz_margin'):
+            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        q = as_vector('q', self.q, 4)
+        object.__setattr__(self, 'q', tuple(float(v) for v in q))
+        if self.T1 <= 0.0:
+            raise ConfigError(f'T1 (lift-off time) must be > 0 s, got T1={self.T1}')
+        if self.T2 <= self.T1:
+            raise ConfigError(
+                f'T2 (landing) must be after T1 (lift-off): got T1={self.T1}, T2={self.T2}')
+        if self.T <= self.T2:
+            raise ConfigError(
+                f'T (hop end) must be after T2 (landing): got T2={self.T2}, T={self.T}')
+        for name in ('z1', 'z2', 'zT'):
+            if getattr(self, name) <= 0.0:
+                raise ConfigError(
+                    f'{name} is a COM height above the ground and must be > 0 m, '
+                    f'got {name}={getattr(self, name)}')
+        if self.beta <= 0.0:
+            raise ConfigError(f'beta must be > 0, got beta={self.beta}')
+        if abs(self.beta - 1.0) < 1e-6:
+            raise ConfigError(
+                f'beta must differ from 1 (gamma = 1/(beta^2 - 1) is singular), '
+                f'got beta={self.beta}')
+        if min(self.q) <= 0.0:
+            raise ConfigError(f'every entry of q (diag of Q) must be > 0, got q={self.q}')
+        if self.lift_height < 0.0:
+            raise ConfigError(f'lift_height must be >= 0 m, got lift_height={self.lift_height}')
+        if self.gravity <= 0.0:
+            raise ConfigError(f'gravity must be > 0 m/s^2, got gravity={self.gravity}')
+        if self.zmp_margin < 0.0:
+            raise ConfigError(f'zmp_margin must be >= 0 m, got zmp_margin={self.zmp_margin}')
+        if self.fz_margin < 0.0:
+            raise ConfigError(f'fz_margin must be >= 0 m/s^2, got fz_margin={self.fz_margin}')
+        if self.vertical_mode not in VERTICAL_MODES:
+            raise ConfigError(
+                f'vertical_mode must be one of {VERTICAL_MODES}, got {self.vertical_mode!r}')
+        if self.zmp_mode not in ZMP_MODES:
+            raise ConfigError(f'zmp_mode must be one of {ZMP_MODES}, got {self.zmp_mode!r}')
+        if not isinstance(self.landing_correction, (bool, np.bool_)):
+            raise ConfigError(
+                f'landing_correction must be a bool, got {self.landing_correction!r}')
+        object.__setattr__(self, 'landing_correction', bool(self.landing_correction))
+        steps = self.rkg_steps_per_phase
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 2:
+            raise ConfigError(
+                f'rkg_steps_per_phase must be an integer >= 2, got {steps!r}')
+        object.__setattr__(self, 'rkg_steps_per_phase', int(steps))
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> 'HopParams':
+        """Build from a mapping (e.g. a YAML ``ros__parameters`` block); unknown keys raise."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigError(f'unknown hop parameter(s) {unknown}; known: {sorted(known)}')
+        return cls(**dict(values))
+
+
+@dataclass(frozen=True)
+class FootGeometry:
+    """Rectangular sole of each foot, in the sole frame (x forward, y left, origin at centre).
+
+    Attributes:
+        length: Sole length along the foot's x axis [m], > 0.
+        width: Sole width along the foot's y axis [m], > 0.
+        half_separation: Lateral distance from the feet's midpoint to each sole centre [m].
+    """
+
+    length: float = 0.10
+    width: float = 0.055
+    half_separation: float = 0.0485
+
+    def __post_init__(self) -> None:
+        """Validate dimensions; the two soles must not overlap."""
+        for name in ('length', 'width', 'half_separation'):
+            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+            if getattr(self, name) <= 0.0:
+                raise ConfigError(f'{name} must be > 0 m, got {name}={getattr(self, name)}')
+        if self.width >= 2.0 * self.half_separation:
+            raise ConfigError(
+                f'soles overlap: width={self.width} >= 2*half_separation='
+                f'{2.0 * self.half_separation}')
+
+
+@dataclass(frozen=True)
+class FootPose:
+    """Placement of one sole on the ground: centre position in the world and yaw.
+
+    Attributes:
+        position_in_world: Sole centre (x, y, z) [m]; z is the ground height under it.
+        yaw: Rotation of the sole about the world z axis [rad].
+    """
+
+    position_in_world: np.ndarray
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Validate and freeze."""
+        object.__setattr__(self, 'position_in_world',
+                           as_vector('foot position_in_world', self.position_in_world, 3))
+        object.__setattr__(self, 'yaw', _finite('foot yaw', self.yaw))
+
+
+@dataclass(frozen=True)
+class ComState:
+    """Centre-of-mass state in the world frame.
+
+    Attributes:
+        position_in_world: COM position (x, y, z) [m].
+        velocity_in_world: COM velocity [m/s].
+        acceleration_in_world: COM acceleration [m/s^2]; zeros when unknown.
+    """
+
+    position_in_world: np.ndarray
+    velocity_in_world: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acceleration_in_world: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        """Validate and freeze."""
+        for name in ('position_in_world', 'velocity_in_world', 'acceleration_in_world'):
+            object.__setattr__(self, name, as_vector(f'COM {name}', getattr(self, name), 3))
+
+
+@dataclass(frozen=True)
+class StartState:
+    """Where the robot is when a hop is planned: the measured COM and the current footholds.
+
+    Attributes:
+        com: Measured (or reference) COM state, arbitrary (not necessarily at rest).
+        left_foot: Current left sole placement.
+        right_foot: Current right sole placement.
+    """
+
+    com: ComState
+    left_foot: FootPose
+    right_foot: FootPose
+
+    def __post_init__(self) -> None:
+        """Check types and that the COM is above the ground under the feet."""
+        if not isinstance(self.com, ComState):
+            raise ConfigError(f'com must be a ComState, got {type(self.com).__name__}')
+        for name in ('left_foot', 'right_foot'):
+            if not isinstance(getattr(self, name), FootPose):
+                raise ConfigError(
+                    f'{name} must be a FootPose, got {type(getattr(self, name)).__name__}')
+        ground = max(self.left_foot.position_in_world[2], self.right_foot.position_in_world[2])
+        height = self.com.position_in_world[2] - ground
+        if height <= 0.0:
+            raise ConfigError(
+                f'COM must be above the ground: COM z={self.com.position_in_world[2]} but the '
+                f'ground under the feet is at z={ground} (height {height} m)')
+
+    @property
+    def ground_height(self) -> float:
+        """Height of the take-off ground (mean of the two soles) [m]."""
+        return 0.5 * float(self.left_foot.position_in_world[2]
+                           + self.right_foot.position_in_world[2])
+
+
+@dataclass(frozen=True)
+class HopGoal:
+    """One hop: where both feet land and the desired COM end state.
+
+    The feet land side by side, ``FootGeometry.half_separation`` to the left and right of the
+    landing midpoint, rotated by ``yaw``.
+
+    Attributes:
+        landing_midpoint_in_world: Midpoint of the two landing soles (x, y) [m].
+        yaw: Landing yaw of both feet [rad].
+        ground_height: Ground height under the landing feet [m] (may differ from take-off).
+        com_end_offset: Desired COM (x, y) at T relative to the landing midpoint [m].
+        com_end_velocity: Desired COM (vx, vy) at T [m/s].
+    """
+
+    landing_midpoint_in_world: np.ndarray
+    yaw: float = 0.0
+    ground_height: float = 0.0
+    com_end_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    com_end_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+    def __post_init__(self) -> None:
+        """Validate and freeze."""
+        object.__setattr__(self, 'landing_midpoint_in_world',
+                           as_vector('goal landing_midpoint_in_world',
+                                     self.landing_midpoint_in_world, 2))
+        object.__setattr__(self, 'yaw', _finite('goal yaw', self.yaw))
+        object.__setattr__(self, 'ground_height', _finite('goal ground_height',
+                                                          self.ground_height))
+        object.__setattr__(self, 'com_end_offset',
+                           as_vector('goal com_end_offset', self.com_end_offset, 2))
+        object.__setattr__(self, 'com_end_velocity',
+                           as_vector('goal com_end_velocity', self.com_end_velocity, 2))
+
+    def foot_poses(self, feet: FootGeometry) -> tuple[FootPose, FootPose]:
+        """Return the (left, right) landing sole placements of this goal."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        lateral = np.array([-s, c]) * feet.half_separation
+        mid = self.landing_midpoint_in_world
+        left = FootPose(np.array([*(mid + lateral), self.ground_height]), self.yaw)
+        right = FootPose(np.array([*(mid - lateral), self.ground_height]), self.yaw)
+        return left, right
+
+
+def standing_start(feet: FootGeometry = FootGeometry(), com_height: float = 0.26,
+                   midpoint_in_world: tuple[float, float] = (0.0, 0.0), yaw: float = 0.0,
+                   ground_height: float = 0.0) -> StartState:
+    """Return a start state at rest over the midpoint of two side-by-side feet.
+
+    The paper's example is ``standing_start()``: feet at y = +-0.0485 m, COM at 0.26 m, at rest.
+    """
+    goal = HopGoal(np.array(midpoint_in_world), yaw=yaw, ground_height=ground_height)
+    left, right = goal.foot_poses(feet)
+    com = ComState(np.array([*midpoint_in_world, ground_height + com_height]))
+    return StartState(com, left, right)

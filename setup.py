@@ -1,0 +1,54 @@
+"""ament_python package setup for bcr_hop_planner (works with pip and with colcon)."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'bcr_hop_planner'
+
+
+def _files(pattern: str) -> list[str]:
+    return sorted(path for path in glob(pattern) if os.path.isfile(path))
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    package_data={package_name: ['py.typed', 'data/*']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', _files('config/*.yaml')),
+        ('share/' + package_name + '/urdf', _files('bcr_hop_planner/data/*.urdf')),
+    ],
+    python_requires='>=3.10',
+    # Kept to what a ROS install lacks: pinocchio and rclpy come from the ROS install there
+    # (ros-jazzy-pinocchio, rclpy); on a plain machine the `ros` extra brings them from PyPI.
+    install_requires=['numpy', 'pyyaml', 'osqp>=1.0', 'rosbags>=0.10', 'mcap', 'matplotlib'],
+    extras_require={
+        'ros': [
+            'pin>=3.0',
+            'ros-jazzy-rclpy',
+            'ros-jazzy-common-interfaces',
+            'ros-jazzy-rmw-fastrtps-cpp',
+            'ros-jazzy-std-srvs',
+            'ros-jazzy-rosgraph-msgs',
+            'ros-jazzy-ament-index-python',
+        ],
+        'test': ['pytest', 'hypothesis', 'pin-pink', 'example-robot-data', 'colcon-common-extensions'],
+        'sim': ['mujoco'],
+    },
+    zip_safe=True,
+    maintainer='bcr_hop_planner maintainers',
+    maintainer_email='maintainers@bcr-hop-planner.invalid',
+    description='Online 3D hopping motion planning for bipeds by enhanced BCR (ROS 2 Jazzy).',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'planner_node = bcr_hop_planner.node:main',
+            'bcr-hop = bcr_hop_planner.cli:main',
+        ],
+    },
+)

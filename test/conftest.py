@@ -1,0 +1,12 @@
+"""Test-wide settings: ROS discovery stays on this host, each run gets its own domain."""
+
+import os
+
+# Set before anything imports rclpy. A per-run domain keeps concurrent test runs (two
+# developers, CI and a demo on one machine) from hearing each other.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+if 'BCR_TEST_DOMAIN_ID' in os.environ:
+    os.environ['ROS_DOMAIN_ID'] = os.environ['BCR_TEST_DOMAIN_ID']
+else:
+    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
