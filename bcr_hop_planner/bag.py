@@ -1,0 +1,593 @@
+"""rosbag2 bags (metadata.yaml + MCAP) of the planner's topics: write, read, compare.
+
+Pure Python on top of ``rosbags`` (no rclpy): a bag written here is a standard rosbag2 folder
+that ``ros2 bag play``, ``rosbags``' AnyReader and the ``mcap`` reader all read. Messages are
+stored as the CDR bytes rclpy's ``serialize_message`` produces (or rosbags' ``serialize_cdr``).
+
+Ordering convention (what replay relies on). The log time of a message is:
+
+- ``/clock``: the clock value it carries;
+- an output of the node: its ``header.stamp`` (the tick time ``t_k`` in sim time);
+- an input sent by a driver: the sim time of the last tick the driver had seen when it sent it.
+
+Within one log time the messages are ordered clock, then outputs, then inputs, each in the order
+they were written (:data:`ROLE_RANK`). So a replay driver publishes the clock at ``t_k``, waits
+for the tick's outputs, then publishes the inputs logged at ``t_k``, exactly as they were sent.
+
+Comparison (:func:`compare_bags`) is topic by topic, message by message in log order, field by
+field over the numbers of the decoded message (header stamps included); identical bytes are a
+fast path with deviation 0. Strings, sizes and message counts must match exactly, otherwise the
+deviation is infinite.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, is_dataclass
+import math
+from pathlib import Path
+import shutil
+import struct
+from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
+
+import numpy as np
+
+from bcr_hop_planner.exceptions import BagError
+
+# Storage: rosbag2 metadata version 9 (Jazzy) with MCAP, zstd-compressed chunks.
+BAG_VERSION = 9
+
+# Keys of the bag's metadata custom_data written by the demo and read by replay.
+CUSTOM_PARAMETERS = 'bcr_hop/parameters_yaml'   # the node's ros__parameters, as YAML text
+CUSTOM_CONTROL_RATE = 'bcr_hop/control_rate_hz'
+CUSTOM_RECORDED_BY = 'bcr_hop/recorded_by'
+
+ROLE_CLOCK = 'clock'
+ROLE_OUTPUT = 'output'
+ROLE_INPUT = 'input'
+ROLE_RANK = {ROLE_CLOCK: 0, ROLE_OUTPUT: 1, ROLE_INPUT: 2}
+
+# Message types whose CDR payload starts with a std_msgs/Header or a builtin Time.
+_STAMP_FIRST_TYPES = frozenset({
+    'rosgraph_msgs/msg/Clock',
+    'sensor_msgs/msg/JointState',
+    'geometry_msgs/msg/PointStamped',
+    'geometry_msgs/msg/PoseStamped',
+    'geometry_msgs/msg/PoseArray',
+    'nav_msgs/msg/Odometry',
+    'diagnostic_msgs/msg/DiagnosticArray',
+})
+_MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of a bag.
+
+    Attributes:
+        name: Fully qualified topic name, e.g. ``'/joint_states'``.
+        msgtype: ROS 2 type name, e.g. ``'sensor_msgs/msg/JointState'``.
+        role: :data:`ROLE_CLOCK`, :data:`ROLE_INPUT` (fed to the node) or :data:`ROLE_OUTPUT`.
+        reliable: Offered QoS reliability (True: reliable, False: best effort).
+        depth: Offered QoS history depth [messages].
+    """
+
+    name: str
+    msgtype: str
+    role: str
+    reliable: bool = True
+    depth: int = 10
+
+    def __post_init__(self) -> None:
+        """Validate the name, the type and the role."""
+        if not self.name.startswith('/'):
+            raise BagError(f'topic name must be fully qualified (start with /), got {self.name=}')
+        if self.msgtype.count('/') != 2:
+            raise BagError(f'msgtype must look like pkg/msg/Type, got {self.msgtype=}')
+        if self.role not in ROLE_RANK:
+            raise BagError(f'role must be one of {sorted(ROLE_RANK)}, got {self.role=}')
+        if self.depth < 1:
+            raise BagError(f'QoS depth must be >= 1, got {self.depth=}')
+
+
+# The planner node's interface (msg_docs/): inputs first in the order a driver sends them.
+CLOCK_TOPIC = TopicSpec('/clock', 'rosgraph_msgs/msg/Clock', ROLE_CLOCK, reliable=True, depth=10)
+PLANNER_INPUTS = (
+    TopicSpec('/hop_goals', 'geometry_msgs/msg/PoseArray', ROLE_INPUT, depth=10),
+    TopicSpec('/hop_goal', 'geometry_msgs/msg/PoseStamped', ROLE_INPUT, depth=32),
+    TopicSpec('/com_state', 'nav_msgs/msg/Odometry', ROLE_INPUT, reliable=False, depth=5),
+)
+PLANNER_OUTPUTS = (
+    TopicSpec('/joint_states', 'sensor_msgs/msg/JointState', ROLE_OUTPUT),
+    TopicSpec('/com_reference', 'geometry_msgs/msg/PointStamped', ROLE_OUTPUT),
+    TopicSpec('/zmp_reference', 'geometry_msgs/msg/PointStamped', ROLE_OUTPUT),
+    TopicSpec('/base_pose', 'geometry_msgs/msg/PoseStamped', ROLE_OUTPUT),
+    TopicSpec('/zmp_markers', _MARKER_ARRAY, ROLE_OUTPUT),
+    TopicSpec('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', ROLE_OUTPUT),
+)
+PLANNER_TOPICS = (CLOCK_TOPIC, *PLANNER_INPUTS, *PLANNER_OUTPUTS)
+
+# Not compared by default: /diagnostics carries wall-clock timing (IK time per tick).
+DEFAULT_UNCOMPARED = ('/diagnostics',)
+
+
+def _typestore():
+    from rosbags.typesys import get_typestore, Stores
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
+
+
+_TYPESTORE = None
+
+
+def _qos(spec: TopicSpec):
+    from rosbags.interfaces import (
+        Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, spec.depth,
+               QosReliability.RELIABLE if spec.reliable else QosReliability.BEST_EFFORT,
+               QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+def stamp_ns(raw: bytes, msgtype: str) -> Optional[int]:
+    """Return the header stamp of a CDR-serialized message without decoding it.
+
+    Args:
+        raw: CDR bytes (4-byte encapsulation header, then the payload).
+        msgtype: ROS 2 type name.
+
+    Returns:
+        ``sec * 1e9 + nanosec`` [ns] of the leading Header/Time (for a MarkerArray, of its first
+        marker), or ``None`` when the type has none or the payload is too short.
+    """
+    raw = bytes(raw)
+    if len(raw) < 4:
+        return None
+    endian = '<' if raw[1] & 1 else '>'
+    offset = 4
+    if msgtype == _MARKER_ARRAY:
+        if len(raw) < 8 or struct.unpack_from(endian + 'I', raw, 4)[0] == 0:
+            return None
+        offset = 8
+    elif msgtype not in _STAMP_FIRST_TYPES:
+        return None
+    if len(raw) < offset + 8:
+        return None
+    sec, nanosec = struct.unpack_from(endian + 'iI', raw, offset)
+    return sec * 1_000_000_000 + nanosec
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One stored message.
+
+    Attributes:
+        topic: Topic name.
+        msgtype: ROS 2 type name.
+        log_time_ns: Log time [ns] (see the module docstring).
+        raw: CDR bytes.
+    """
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    raw: bytes
+
+
+class BagWriter:
+    """Write a rosbag2 folder (metadata.yaml + one .mcap file) of CDR messages.
+
+    Use as a context manager; the folder must not exist yet. Example::
+
+        with BagWriter(path, PLANNER_TOPICS) as bag:
+            bag.write('/clock', t_ns, raw)
+    """
+
+    def __init__(self, path: Path | str, topics: Sequence[TopicSpec],
+                 custom_data: Optional[Mapping[str, str]] = None, compress: bool = True):
+        """Open the bag.
+
+        Args:
+            path: Bag folder to create (must not exist).
+            topics: Topics the bag will hold (names unique).
+            custom_data: String key/values stored in metadata.yaml (custom_data).
+            compress: zstd-compress the MCAP chunks (both readers decompress them).
+
+        Raises:
+            BagError: The folder exists, a topic is duplicated or a type is unknown.
+        """
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+        from rosbags.rosbag2 import WriterError
+        path = Path(path)
+        names = [spec.name for spec in topics]
+        if len(set(names)) != len(names):
+            raise BagError(f'topic names must be unique, got {names=}')
+        store = _typestore()
+        unknown = [spec.msgtype for spec in topics if spec.msgtype not in store.types]
+        if unknown:
+            raise BagError(f'message types unknown to the ROS2_JAZZY typestore: {unknown}')
+        if path.exists():
+            raise BagError(f'bag folder exists already, not overwriting: {path=}')
+        writer = Writer(path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        if compress:
+            writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        for key, value in (custom_data or {}).items():
+            writer.set_custom_data(str(key), str(value))
+        try:
+            writer.open()
+            connections = {
+                spec.name: writer.add_connection(spec.name, spec.msgtype, typestore=store,
+                                                 offered_qos_profiles=[_qos(spec)])
+                for spec in topics}
+        except WriterError as exn:
+            raise BagError(f'cannot create bag {path}: {exn}') from exn
+        self.path = path
+        self.topics = {spec.name: spec for spec in topics}
+        self.counts = {spec.name: 0 for spec in topics}
+        self._writer = writer
+        self._connections = connections
+        self._closed = False
+
+    def write(self, topic: str, log_time_ns: int, raw: bytes) -> None:
+        """Append one CDR message.
+
+        Args:
+            topic: One of the bag's topic names.
+            log_time_ns: Log time [ns], >= 0.
+            raw: CDR bytes of a message of the topic's type.
+
+        Raises:
+            BagError: Unknown topic, negative time or closed bag.
+        """
+        if self._closed:
+            raise BagError(f'bag {self.path} is closed; cannot write {topic=}')
+        if topic not in self._connections:
+            raise BagError(f'{topic=} is not in this bag: {sorted(self._connections)}')
+        log_time_ns = int(log_time_ns)
+        if log_time_ns < 0:
+            raise BagError(f'log time must be >= 0 ns, got {log_time_ns=} on {topic=}')
+        self._writer.write(self._connections[topic], log_time_ns, bytes(raw))
+        self.counts[topic] += 1
+
+    def write_message(self, topic: str, log_time_ns: int, message: Any) -> None:
+        """Serialize a rosbags message object (of the topic's type) and append it."""
+        raw = _typestore().serialize_cdr(message, self.topics[topic].msgtype)
+        self.write(topic, log_time_ns, bytes(raw))
+
+    def close(self) -> None:
+        """Write the MCAP summary and metadata.yaml; idempotent."""
+        if not self._closed:
+            self._closed = True
+            self._writer.close()
+
+    def __enter__(self) -> 'BagWriter':
+        """Return the open writer."""
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Close (also on error: what was written stays readable)."""
+        self.close()
+
+
+@dataclass(frozen=True)
+class Bag:
+    """A bag read into memory.
+
+    Attributes:
+        path: The bag folder.
+        topics: Topic name -> :class:`TopicSpec` (role guessed from the planner's topics,
+            else ``'output'``).
+        messages: Every message, ordered by (log time, role rank, write order).
+        custom_data: metadata.yaml's custom_data.
+    """
+
+    path: Path
+    topics: Mapping[str, TopicSpec]
+    messages: tuple[BagMessage, ...]
+    custom_data: Mapping[str, str] = field(default_factory=dict)
+
+    def on(self, topic: str) -> list[BagMessage]:
+        """Return the messages of one topic, in order (empty if the topic is absent)."""
+        return [m for m in self.messages if m.topic == topic]
+
+    def count(self, topic: str) -> int:
+        """Return the number of messages on ``topic``."""
+        return sum(1 for m in self.messages if m.topic == topic)
+
+    def decode(self, message: BagMessage) -> Any:
+        """Decode one message into a rosbags message object."""
+        return decode(message.raw, message.msgtype)
+
+    def decoded(self, topic: str) -> list[Any]:
+        """Return the decoded messages of one topic, in order."""
+        return [decode(m.raw, m.msgtype) for m in self.messages if m.topic == topic]
+
+    @property
+    def duration_ns(self) -> int:
+        """Last log time minus first [ns] (0 for an empty bag)."""
+        if not self.messages:
+            return 0
+        times = [m.log_time_ns for m in self.messages]
+        return max(times) - min(times)
+
+
+def decode(raw: bytes, msgtype: str) -> Any:
+    """Decode CDR bytes into a rosbags message object.
+
+    Raises:
+        BagError: The bytes are not a valid message of that type.
+    """
+    try:
+        return _typestore().deserialize_cdr(bytes(raw), msgtype)
+    except Exception as exn:  # rosbags raises several types for corrupt data
+        raise BagError(f'cannot decode a {msgtype} message ({len(raw)} bytes): {exn}') from exn
+
+
+def _role_of(name: str) -> str:
+    for spec in PLANNER_TOPICS:
+        if spec.name == name:
+            return spec.role
+    return ROLE_OUTPUT
+
+
+def read_bag(path: Path | str, topics: Optional[Iterable[str]] = None) -> Bag:
+    """Read a rosbag2 folder (any storage rosbags reads) into a :class:`Bag`.
+
+    Args:
+        path: Bag folder (with metadata.yaml).
+        topics: Only these topics (default: all).
+
+    Returns:
+        The bag, messages ordered as described in the module docstring.
+
+    Raises:
+        BagError: Missing folder, unreadable metadata or storage.
+    """
+    from rosbags.rosbag2 import Reader, ReaderError
+    path = Path(path)
+    if not (path / 'metadata.yaml').is_file():
+        raise BagError(f'not a rosbag2 folder (no metadata.yaml): {path=}')
+    wanted = None if topics is None else set(topics)
+    try:
+        with Reader(path) as reader:
+            specs: dict[str, TopicSpec] = {}
+            for connection in reader.connections:
+                if wanted is None or connection.topic in wanted:
+                    specs[connection.topic] = TopicSpec(
+                        connection.topic, connection.msgtype, _role_of(connection.topic))
+            connections = [c for c in reader.connections if c.topic in specs]
+            rows = []
+            for order, (connection, log_time, raw) in enumerate(reader.messages(connections)):
+                rows.append((log_time, ROLE_RANK[specs[connection.topic].role], order,
+                             BagMessage(connection.topic, connection.msgtype, log_time,
+                                        bytes(raw))))
+    except (ReaderError, OSError, KeyError, ValueError) as exn:
+        raise BagError(f'cannot read bag {path}: {exn}') from exn
+    rows.sort(key=lambda row: row[:3])
+    custom = _custom_data(path)
+    return Bag(path, specs, tuple(row[3] for row in rows), custom)
+
+
+def _custom_data(path: Path) -> dict[str, str]:
+    import yaml
+    try:
+        info = yaml.safe_load((path / 'metadata.yaml').read_text('utf8'))
+        custom = info['rosbag2_bagfile_information'].get('custom_data') or {}
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as exn:
+        raise BagError(f'cannot read custom_data from {path}/metadata.yaml: {exn}') from exn
+    return {str(key): str(value) for key, value in custom.items()}
+
+
+def copy_bag(source: Bag, path: Path | str,
+             edit: Optional[Callable[[BagMessage], Optional[BagMessage]]] = None,
+             custom_data: Optional[Mapping[str, str]] = None) -> Path:
+    """Write ``source`` to a new folder, optionally editing or dropping messages.
+
+    Args:
+        source: A bag read with :func:`read_bag`.
+        path: New bag folder (must not exist).
+        edit: Called on each message; returns the message to write (possibly changed) or
+            ``None`` to drop it.
+        custom_data: Replaces the source's custom_data when given.
+
+    Returns:
+        ``path``.
+    """
+    specs = list(source.topics.values())
+    with BagWriter(path, specs, custom_data if custom_data is not None
+                   else source.custom_data) as writer:
+        for message in source.messages:
+            out = edit(message) if edit is not None else message
+            if out is not None:
+                writer.write(out.topic, out.log_time_ns, out.raw)
+    return Path(path)
+
+
+def bag_size_bytes(path: Path | str) -> int:
+    """Return the total size of the files in a bag folder [bytes]."""
+    return sum(p.stat().st_size for p in Path(path).iterdir() if p.is_file())
+
+
+def remove_bag(path: Path | str) -> None:
+    """Delete a bag folder written by :class:`BagWriter` (metadata.yaml + .mcap only)."""
+    path = Path(path)
+    if not (path / 'metadata.yaml').is_file():
+        raise BagError(f'refusing to delete a folder that is not a bag: {path=}')
+    shutil.rmtree(path)
+
+
+# --- comparison ---------------------------------------------------------------------------
+
+def flatten(message: Any, prefix: str = '') -> dict[str, Any]:
+    """Flatten a decoded message into ``{'field.sub[3]': value}``.
+
+    Numbers (and bools) become floats, strings stay strings; a sequence also records its
+    length under ``'field.__len__'`` so that a size change is a mismatch.
+    """
+    out: dict[str, Any] = {}
+    _flatten_into(message, prefix, out)
+    return out
+
+
+def _flatten_into(value: Any, path: str, out: dict[str, Any]) -> None:
+    if is_dataclass(value):
+        for f in fields(value):
+            if f.name == '__msgtype__':
+                continue
+            _flatten_into(getattr(value, f.name), f'{path}.{f.name}' if path else f.name, out)
+    elif isinstance(value, np.ndarray):
+        out[f'{path}.__len__'] = float(value.size)
+        for index, item in enumerate(value.reshape(-1).tolist()):
+            out[f'{path}[{index}]'] = float(item)
+    elif isinstance(value, (list, tuple)):
+        out[f'{path}.__len__'] = float(len(value))
+        for index, item in enumerate(value):
+            _flatten_into(item, f'{path}[{index}]', out)
+    elif isinstance(value, str):
+        out[path] = value
+    elif isinstance(value, (bytes, bytearray)):
+        out[f'{path}.__len__'] = float(len(value))
+        for index, item in enumerate(value):
+            out[f'{path}[{index}]'] = float(item)
+    else:
+        out[path] = float(value)
+
+
+def message_deviation(expected: Any, actual: Any) -> tuple[float, str]:
+    """Return the largest field deviation between two decoded messages and its field path.
+
+    A number differing by d gives d (NaN vs NaN counts as equal, NaN vs a number as inf); a
+    differing string, a missing field or a size change gives inf.
+    """
+    a, b = flatten(expected), flatten(actual)
+    worst, where = 0.0, ''
+    for key in sorted(set(a) | set(b)):
+        if key not in a or key not in b:
+            deviation = math.inf
+        else:
+            x, y = a[key], b[key]
+            if isinstance(x, str) or isinstance(y, str):
+                deviation = 0.0 if x == y else math.inf
+            elif math.isnan(x) and math.isnan(y):
+                deviation = 0.0
+            elif math.isnan(x) or math.isnan(y):
+                deviation = math.inf
+            else:
+                deviation = abs(x - y)
+        if deviation > worst:
+            worst, where = deviation, key
+    return worst, where
+
+
+@dataclass(frozen=True)
+class TopicDeviation:
+    """Result of comparing one topic.
+
+    Attributes:
+        topic: Topic name.
+        expected_count: Messages in the reference bag.
+        actual_count: Messages in the bag under test.
+        max_deviation: Largest field deviation over the compared messages (inf on a count,
+            size or string mismatch) [the field's unit].
+        field: Field path of the largest deviation ('' when all equal).
+        index: Index of the message where it occurs (-1 when all equal).
+        identical: Number of messages whose bytes are identical.
+    """
+
+    topic: str
+    expected_count: int
+    actual_count: int
+    max_deviation: float
+    field: str
+    index: int
+    identical: int
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Topic-by-topic comparison of two bags.
+
+    Attributes:
+        topics: One row per compared topic.
+        tolerance: Largest accepted deviation.
+    """
+
+    topics: tuple[TopicDeviation, ...]
+    tolerance: float
+
+    @property
+    def max_deviation(self) -> float:
+        """Largest deviation over every topic (0 when there is none)."""
+        return max((row.max_deviation for row in self.topics), default=0.0)
+
+    @property
+    def ok(self) -> bool:
+        """Whether every topic is within the tolerance (and at least one was compared)."""
+        return bool(self.topics) and self.max_deviation <= self.tolerance
+
+    def failing(self) -> list[TopicDeviation]:
+        """Rows beyond the tolerance."""
+        return [row for row in self.topics if not row.max_deviation <= self.tolerance]
+
+    def format_table(self) -> str:
+        """Return a plain-text table, one line per topic."""
+        lines = [f'{"topic":<16} {"expected":>8} {"actual":>8} {"identical":>9} '
+                 f'{"max deviation":>13}  at', '-' * 78]
+        for row in self.topics:
+            verdict = 'ok' if row.max_deviation <= self.tolerance else 'FAIL'
+            where = f'#{row.index} {row.field}' if row.index >= 0 else ''
+            lines.append(f'{row.topic:<16} {row.expected_count:>8} {row.actual_count:>8} '
+                         f'{row.identical:>9} {row.max_deviation:>13.3g}  {where}  {verdict}')
+        lines.append(f'largest deviation {self.max_deviation:.3g} '
+                     f'(tolerance {self.tolerance:g}): {"PASS" if self.ok else "FAIL"}')
+        return '\n'.join(lines)
+
+
+def compare_topic(topic: str, expected: Sequence[BagMessage],
+                  actual: Sequence[BagMessage]) -> TopicDeviation:
+    """Compare two message lists of one topic, pairwise in order (see :func:`compare_bags`)."""
+    worst, where, at, identical = 0.0, '', -1, 0
+    if len(expected) != len(actual):
+        worst, where, at = math.inf, '<message count>', min(len(expected), len(actual))
+    for index, (x, y) in enumerate(zip(expected, actual)):
+        if x.raw == y.raw:
+            identical += 1
+            continue
+        deviation, path = message_deviation(decode(x.raw, x.msgtype), decode(y.raw, y.msgtype))
+        if deviation > worst or (at < 0 and deviation == worst):
+            worst, where, at = deviation, path, index
+    return TopicDeviation(topic, len(expected), len(actual), worst, where, at, identical)
+
+
+def compare_bags(expected: Bag, actual: Bag, topics: Optional[Iterable[str]] = None,
+                 tolerance: float = 1e-6,
+                 uncompared: Iterable[str] = DEFAULT_UNCOMPARED) -> Comparison:
+    """Compare two bags topic by topic.
+
+    Args:
+        expected: Reference bag (e.g. the recording).
+        actual: Bag under test (e.g. the replay's outputs).
+        topics: Topics to compare (default: the reference's non-empty outputs except
+            ``uncompared``).
+        tolerance: Largest accepted field deviation, >= 0 [the field's unit].
+        uncompared: Topics left out of the default selection.
+
+    Returns:
+        The comparison; ``.ok`` says whether it passes.
+
+    Raises:
+        BagError: Negative or NaN tolerance, or no topic to compare.
+    """
+    tolerance = float(tolerance)
+    if not tolerance >= 0.0:
+        raise BagError(f'tolerance must be >= 0, got {tolerance=}')
+    if topics is None:
+        skip = set(uncompared)
+        topics = [name for name, spec in expected.topics.items()
+                  if spec.role == ROLE_OUTPUT and name not in skip and expected.count(name)]
+    topics = list(topics)
+    if not topics:
+        raise BagError(f'no topic to compare in {expected.path}: {sorted(expected.topics)}')
+    rows = tuple(compare_topic(name, expected.on(name), actual.on(name)) for name in topics)
+    return Comparison(rows, tolerance)
