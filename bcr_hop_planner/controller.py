@@ -1,0 +1,623 @@
+"""Pure hop controller: goal queue, hop sequencing, replanning and the per-tick IK.
+
+:class:`HopController` is what the ROS node drives, but it imports no ROS and reads no clock
+(time is the argument of :meth:`HopController.step`; the only clock it reads is
+``time.perf_counter`` for the timing diagnostics ``plan_compute_s`` / ``ik_compute_s``, which
+never enter the posture, the references or the markers).
+
+Behaviour:
+
+- **Inputs are timed.** :meth:`~HopController.push_goal`, :meth:`~HopController.push_goals` and
+  :meth:`~HopController.push_com_estimate` take a ``stamp_s``; the input takes effect at the
+  first tick with ``t >= stamp_s`` (``None``: at the next tick). Same inputs at the same stamps
+  give bit-identical outputs.
+- **Goal queue.** Bounded by ``goal_queue_size``. Overflow policy: *reject the newest* (the
+  incoming goal is refused with reason ``'queue_full'``; the queued ones keep their order).
+  Every rejection is counted per reason in :attr:`HopController.rejection_counts` and the most
+  recent ones are kept in :attr:`HopController.recent_rejections`.
+- **Hop sequencing.** When a hop ends (``t - t_start >= plan.duration``) the next queued goal is
+  planned *at that tick* and starts at once, so consecutive hops do not stop in between.
+- **Replanning.** Each hop is planned from the latest COM estimate, position and velocity
+  whatever they are, with the feet where the previous hop put them. If there is no estimate, or
+  it is older than ``com_state_timeout_s``, the hop is planned from the controller's own
+  reference state (the previous plan's end state) and the tick output says so
+  (``com_estimate_state`` = ``'none'``/``'stale'``, ``planned_from='reference'``).
+- **Parameters** (:meth:`~HopController.set_params`) and a new robot
+  (:meth:`~HopController.set_robot`) apply from the next hop; never to the hop in flight.
+- **Cancel** drops the queue (and the goals not yet taken in); the hop in flight finishes and
+  the robot settles into the standing hold.
+- **Idle** holds a standing posture over the current feet; the IK runs at every tick.
+- :meth:`~HopController.step` **never raises**: a :class:`~bcr_hop_planner.exceptions.BcrError`
+  (or any other exception) is reported in :attr:`TickOutput.error` and the last safe posture is
+  held (zero velocity).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+import math
+import time
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from bcr_hop_planner.config import (ComState, FootGeometry, FootPose, HopGoal, HopParams,
+                                    StartState, standing_start)
+from bcr_hop_planner.exceptions import BcrError, ConfigError, InfeasibleGoal
+from bcr_hop_planner.sample import PlanSample
+
+# Reasons a goal can be rejected (keys of HopController.rejection_counts).
+REJECTION_REASONS = ('queue_full', 'infeasible', 'invalid', 'model', 'internal')
+# What the controller is doing at a tick.
+MODES = ('idle', 'hopping', 'fault')
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Node-level settings of the controller (the hop itself is in ``HopParams``).
+
+    Attributes:
+        control_rate_hz: Tick rate [Hz]; the IK is given ``dt = 1 / control_rate_hz``.
+        com_state_timeout_s: Age after which a COM estimate is stale [s], > 0.
+        goal_queue_size: Maximum number of queued goals [-], >= 1.
+        recent_rejections_kept: How many recent rejections are remembered [-], >= 1.
+    """
+
+    control_rate_hz: float = 500.0
+    com_state_timeout_s: float = 0.1
+    goal_queue_size: int = 16
+    recent_rejections_kept: int = 10
+
+    def __post_init__(self) -> None:
+        """Validate; raise ConfigError naming the bad value."""
+        rate = self.control_rate_hz
+        if not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0.0:
+            raise ConfigError(f'control_rate_hz must be > 0 Hz, got {rate=}')
+        timeout = self.com_state_timeout_s
+        if not isinstance(timeout, (int, float)) or not math.isfinite(timeout) or timeout <= 0:
+            raise ConfigError(f'com_state_timeout_s must be > 0 s, got {timeout=}')
+        for name in ('goal_queue_size', 'recent_rejections_kept'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f'{name} must be an integer >= 1, got {name}={value!r}')
+        object.__setattr__(self, 'control_rate_hz', float(rate))
+        object.__setattr__(self, 'com_state_timeout_s', float(timeout))
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.control_rate_hz
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """A goal the controller refused.
+
+    Attributes:
+        t: Controller time of the rejection [s].
+        reason: One of :data:`REJECTION_REASONS`.
+        message: Human-readable explanation naming the bad value.
+        goal: The refused goal (None if it could not even be built).
+    """
+
+    t: float
+    reason: str
+    message: str
+    goal: Optional[HopGoal] = None
+
+
+@dataclass(frozen=True)
+class TickOutput:
+    """Everything one tick produces (what the node publishes).
+
+    Attributes:
+        t: Controller time of this tick [s].
+        mode: One of :data:`MODES` (``'fault'``: the last safe posture is held).
+        phase: Phase of the sample (``PlanSample.phase``), ``'settled'`` when idle.
+        q: Configuration (pinocchio order, free-flyer first) [m, quaternion xyzw, rad].
+        v: Generalised velocity [m/s, rad/s].
+        joint_names: Actuated joint names in published (URDF) order.
+        joint_positions: Actuated joint positions in that order [rad].
+        joint_velocities: Actuated joint velocities in that order [rad/s].
+        base_position_in_world: Floating-base position from the IK [m].
+        base_quaternion_in_world: Floating-base orientation (x, y, z, w).
+        sample: The plan sample the IK tracked.
+        hop_index: Number of hops started so far (0 before the first).
+        hop_time: Time since the start of the current hop (or of the idle hold) [s].
+        new_plan: True at the tick a new hop plan starts (trajectory markers change).
+        plan: The plan in flight, None when idle.
+        queue_length: Goals queued (not counting the hop in flight).
+        com_estimate_state: ``'none'``, ``'fresh'`` or ``'stale'``.
+        planned_from: What the current hop was planned from: ``'estimate'``, ``'reference'``
+            or ``''`` (idle before any hop).
+        zmp_margin_m: Signed distance of the planned ZMP inside the support polygon [m]
+            (negative: outside); NaN in flight.
+        ik_residual: Norm of the IK residuals (NaN when the IK did not run).
+        ik_converged: Whether the IK reported convergence.
+        ik_iterations: IK iterations this tick.
+        ik_compute_s: Wall time of the IK this tick [s] (diagnostics only).
+        plan_compute_s: Wall time of the last hop plan [s] (diagnostics only).
+        last_plan_t: Controller time of the last successful plan [s] (NaN before).
+        error: '' or the message of the error handled at this tick.
+        rejections: Rejections that happened at this tick.
+    """
+
+    t: float
+    mode: str
+    phase: str
+    q: np.ndarray
+    v: np.ndarray
+    joint_names: tuple[str, ...]
+    joint_positions: np.ndarray
+    joint_velocities: np.ndarray
+    base_position_in_world: np.ndarray
+    base_quaternion_in_world: np.ndarray
+    sample: PlanSample
+    hop_index: int
+    hop_time: float
+    new_plan: bool
+    plan: Any
+    queue_length: int
+    com_estimate_state: str
+    planned_from: str
+    zmp_margin_m: float
+    ik_residual: float
+    ik_converged: bool
+    ik_iterations: int
+    ik_compute_s: float
+    plan_compute_s: float
+    last_plan_t: float
+    error: str
+    rejections: tuple[Rejection, ...] = field(default_factory=tuple)
+
+
+def zmp_margin(zmp_xy: Optional[np.ndarray], polygon_ccw: np.ndarray) -> float:
+    """Signed distance of a point inside a convex CCW polygon [m] (negative outside).
+
+    Args:
+        zmp_xy: Point (x, y) [m], or None (flight).
+        polygon_ccw: (N, 2) vertices, counter-clockwise, N >= 3.
+
+    Returns:
+        min over edges of the signed distance to the edge line; NaN if undefined.
+    """
+    if zmp_xy is None or polygon_ccw.shape[0] < 3:
+        return float('nan')
+    point = np.asarray(zmp_xy, dtype=float)[:2]
+    a = polygon_ccw
+    b = np.roll(polygon_ccw, -1, axis=0)
+    edge = b - a
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    valid = length > 1e-12
+    if not np.any(valid):
+        return float('nan')
+    rel = point - a
+    cross = edge[:, 0] * rel[:, 1] - edge[:, 1] * rel[:, 0]
+    return float(np.min(cross[valid] / length[valid]))
+
+
+@dataclass
+class _Pending:
+    stamp_s: Optional[float]
+    seq: int
+    kind: str  # 'goal', 'goals', 'com'
+    payload: Any
+
+
+class HopController:
+    """Online hop sequencer around ``plan_hop`` and the weighted IK (see module docstring).
+
+    Args:
+        robot: A ``RobotModel`` (``bcr_hop_planner.robot_model``).
+        params: Hop parameters of the first hop.
+        feet: Sole geometry.
+        settings: Rate, COM timeout, queue size.
+        start: Initial standing state (feet and COM); ``standing_start(feet)`` by default.
+        ik_weights: ``IkWeights`` for the IK (its defaults if None).
+
+    Raises:
+        ConfigError: A bad argument (named in the message).
+        BcrError: The robot cannot stand at ``start`` (from the robot model).
+    """
+
+    def __init__(self, robot: Any, params: HopParams = HopParams(),
+                 feet: FootGeometry = FootGeometry(),
+                 settings: ControllerSettings = ControllerSettings(),
+                 start: Optional[StartState] = None, ik_weights: Any = None) -> None:
+        from bcr_hop_planner import ik as ik_module
+        if not isinstance(params, HopParams):
+            raise ConfigError(f'params must be a HopParams, got {type(params).__name__}')
+        if not isinstance(feet, FootGeometry):
+            raise ConfigError(f'feet must be a FootGeometry, got {type(feet).__name__}')
+        if not isinstance(settings, ControllerSettings):
+            raise ConfigError(
+                f'settings must be a ControllerSettings, got {type(settings).__name__}')
+        if start is None:
+            start = standing_start(feet)
+        if not isinstance(start, StartState):
+            raise ConfigError(f'start must be a StartState, got {type(start).__name__}')
+        weights = ik_module.IkWeights() if ik_weights is None else ik_weights
+        solver = ik_module.WeightedIk(robot, weights)
+        q0 = np.array(robot.standing_configuration(start), dtype=float)
+        # Instance attributes
+        self.settings = settings
+        self.robot = robot
+        self.feet = feet
+        self.params = params
+        self.rejection_counts: dict[str, int] = {reason: 0 for reason in REJECTION_REASONS}
+        self.recent_rejections: deque[Rejection] = deque(maxlen=settings.recent_rejections_kept)
+        self.cancelled_goals = 0
+        self.hops_completed = 0
+        self._ik_module = ik_module
+        self._ik_weights = weights
+        self._ik = solver
+        self._pending_params: Optional[HopParams] = None
+        self._pending_feet: Optional[FootGeometry] = None
+        self._pending_robot: Any = None
+        self._queue: deque[HopGoal] = deque()
+        self._inputs: list[_Pending] = []
+        self._seq = 0
+        self._reference = start
+        self._estimate: Optional[ComState] = None
+        self._estimate_t = -math.inf
+        self._plan: Any = None
+        self._plan_t0 = 0.0
+        self._planned_from = ''
+        self._hop_index = 0
+        self._idle_t0: Optional[float] = None
+        self._q = q0
+        self._q.setflags(write=False)
+        self._nv = int(robot.nv)
+        self._last_t = -math.inf
+        self._last_plan_t = float('nan')
+        self._plan_compute_s = float('nan')
+        self._last_safe_sample: Optional[PlanSample] = None
+
+    # ------------------------------------------------------------------ inputs
+    def push_goal(self, goal: HopGoal, stamp_s: Optional[float] = None) -> None:
+        """Queue one goal, taken in at the first tick with ``t >= stamp_s`` (None: next tick)."""
+        self._push('goal', goal, stamp_s)
+
+    def push_goals(self, goals: Sequence[HopGoal], stamp_s: Optional[float] = None) -> None:
+        """Queue a sequence of goals at once (each one counts against the queue size)."""
+        self._push('goals', tuple(goals), stamp_s)
+
+    def push_com_estimate(self, com: ComState, stamp_s: Optional[float] = None) -> None:
+        """Give the latest COM estimate, valid from ``stamp_s`` (None: from the next tick)."""
+        self._push('com', com, stamp_s)
+
+    def reject(self, t: float, reason: str, message: str,
+               goal: Optional[HopGoal] = None) -> Rejection:
+        """Record a rejection (also used by the node for goals it cannot even convert)."""
+        if reason not in self.rejection_counts:
+            reason = 'invalid'
+        rejection = Rejection(float(t), reason, message, goal)
+        self.rejection_counts[reason] += 1
+        self.recent_rejections.append(rejection)
+        return rejection
+
+    def set_params(self, params: HopParams, feet: Optional[FootGeometry] = None) -> None:
+        """Use these parameters (and feet) from the next hop on; the hop in flight keeps its own.
+
+        Raises:
+            ConfigError: Not a HopParams / FootGeometry.
+        """
+        if not isinstance(params, HopParams):
+            raise ConfigError(f'params must be a HopParams, got {type(params).__name__}')
+        if feet is not None and not isinstance(feet, FootGeometry):
+            raise ConfigError(f'feet must be a FootGeometry, got {type(feet).__name__}')
+        self._pending_params = params
+        if feet is not None:
+            self._pending_feet = feet
+
+    def set_robot(self, robot: Any) -> None:
+        """Switch to another robot model at the next tick with no hop in flight."""
+        self._pending_robot = robot
+
+    def cancel(self) -> int:
+        """Drop the queued goals (and those not yet taken in); return how many were dropped.
+
+        The hop in flight finishes, then the controller settles into the standing hold.
+        """
+        dropped = len(self._queue)
+        self._queue.clear()
+        kept = []
+        for item in self._inputs:
+            if item.kind == 'goal':
+                dropped += 1
+            elif item.kind == 'goals':
+                dropped += len(item.payload)
+            else:
+                kept.append(item)
+        self._inputs = kept
+        self.cancelled_goals += dropped
+        return dropped
+
+    # ------------------------------------------------------------------ state
+    @property
+    def queue_length(self) -> int:
+        """Goals waiting (not counting the hop in flight nor inputs not yet taken in)."""
+        return len(self._queue)
+
+    @property
+    def busy(self) -> bool:
+        """True while a hop is in flight or goals are queued."""
+        return self._plan is not None or bool(self._queue) or any(
+            item.kind != 'com' for item in self._inputs)
+
+    @property
+    def reference_state(self) -> StartState:
+        """Where the controller itself thinks the robot is at the end of the last hop."""
+        return self._reference
+
+    @property
+    def q(self) -> np.ndarray:
+        """Last commanded configuration (read-only)."""
+        return self._q
+
+    def com_estimate_state(self, t: float) -> str:
+        """'none', 'fresh' or 'stale' at time ``t``."""
+        if self._estimate is None:
+            return 'none'
+        if t - self._estimate_t > self.settings.com_state_timeout_s:
+            return 'stale'
+        return 'fresh'
+
+    # ------------------------------------------------------------------ tick
+    def step(self, t: float) -> TickOutput:
+        """Run one control tick at controller time ``t`` [s]; never raises.
+
+        Args:
+            t: Controller time [s], finite and non-decreasing from tick to tick.
+
+        Returns:
+            The tick's output; ``error`` is non-empty when something was handled.
+        """
+        rejections: list[Rejection] = []
+        errors: list[str] = []
+        try:
+            t = float(t)
+            if not math.isfinite(t):
+                raise ConfigError(f'tick time must be finite, got {t=}')
+            if t < self._last_t:
+                raise ConfigError(f'tick time went backwards: {t=} < last {self._last_t}')
+        except (ConfigError, TypeError, ValueError) as exn:
+            return self._fault_output(self._last_t if math.isfinite(self._last_t) else 0.0,
+                                      str(exn), rejections)
+        self._last_t = t
+        new_plan = False
+        try:
+            self._take_inputs(t, rejections)
+            if self._plan is not None and t - self._plan_t0 >= self._plan.duration:
+                self._finish_hop(t)
+            if self._plan is None:
+                self._adopt_pending_model(errors)
+                new_plan = self._start_next_hop(t, rejections, errors)
+            sample = self._sample(t)
+        except Exception as exn:  # noqa: BLE001 - the controller must never raise
+            errors.append(f'{type(exn).__name__}: {exn}')
+            return self._fault_output(t, '; '.join(errors), rejections)
+        return self._track(t, sample, new_plan, errors, rejections)
+
+    # ------------------------------------------------------------------ internals
+    def _push(self, kind: str, payload: Any, stamp_s: Optional[float]) -> None:
+        if stamp_s is not None:
+            stamp_s = float(stamp_s)
+            if not math.isfinite(stamp_s):
+                stamp_s = None
+        self._seq += 1
+        self._inputs.append(_Pending(stamp_s, self._seq, kind, payload))
+
+    def _take_inputs(self, t: float, rejections: list[Rejection]) -> None:
+        if not self._inputs:
+            return
+        due = [item for item in self._inputs if item.stamp_s is None or item.stamp_s <= t]
+        if not due:
+            return
+        self._inputs = [item for item in self._inputs
+                        if not (item.stamp_s is None or item.stamp_s <= t)]
+        # Order: by stamp (None = now), then arrival; deterministic for equal inputs.
+        due.sort(key=lambda item: (t if item.stamp_s is None else item.stamp_s, item.seq))
+        for item in due:
+            if item.kind == 'com':
+                self._estimate = item.payload
+                self._estimate_t = t if item.stamp_s is None else item.stamp_s
+                continue
+            goals = (item.payload,) if item.kind == 'goal' else item.payload
+            for goal in goals:
+                if not isinstance(goal, HopGoal):
+                    rejections.append(self.reject(
+                        t, 'invalid', f'goal must be a HopGoal, got {type(goal).__name__}'))
+                elif len(self._queue) >= self.settings.goal_queue_size:
+                    rejections.append(self.reject(
+                        t, 'queue_full',
+                        f'goal queue is full (goal_queue_size='
+                        f'{self.settings.goal_queue_size}); goal at '
+                        f'{goal.landing_midpoint_in_world.tolist()} rejected (newest dropped)',
+                        goal))
+                else:
+                    self._queue.append(goal)
+
+    def _finish_hop(self, t: float) -> None:
+        plan = self._plan
+        self._reference = plan.end_start_state
+        self._plan = None
+        self._idle_t0 = self._plan_t0 + plan.duration
+        self.hops_completed += 1
+
+    def _adopt_pending_model(self, errors: list[str]) -> None:
+        if self._pending_params is not None:
+            self.params = self._pending_params
+            self._pending_params = None
+        if self._pending_feet is not None:
+            self.feet = self._pending_feet
+            self._pending_feet = None
+        if self._pending_robot is not None:
+            robot = self._pending_robot
+            self._pending_robot = None
+            try:
+                solver = self._ik_module.WeightedIk(robot, self._ik_weights)
+                q0 = np.array(robot.standing_configuration(self._reference), dtype=float)
+            except BcrError as exn:
+                errors.append(f'new robot model not adopted: {exn}')
+                return
+            q0.setflags(write=False)
+            self.robot, self._ik, self._q, self._nv = robot, solver, q0, int(robot.nv)
+            self._last_safe_sample = None
+
+    def _planning_start(self, t: float) -> tuple[StartState, str]:
+        reference = self._reference
+        if self.com_estimate_state(t) == 'fresh':
+            estimate = self._estimate
+            com = ComState(estimate.position_in_world, estimate.velocity_in_world)
+            return StartState(com, reference.left_foot, reference.right_foot), 'estimate'
+        return reference, 'reference'
+
+    def _start_next_hop(self, t: float, rejections: list[Rejection],
+                        errors: list[str]) -> bool:
+        from bcr_hop_planner.planner import plan_hop
+        if not self._queue:
+            if self._idle_t0 is None:
+                self._idle_t0 = t
+            return False
+        goal = self._queue.popleft()
+        try:
+            start, source = self._planning_start(t)
+        except ConfigError as exn:  # e.g. the estimate is below the ground
+            start, source = self._reference, 'reference'
+            errors.append(f'COM estimate unusable, planned from the reference state: {exn}')
+        began = time.perf_counter()
+        try:
+            plan = plan_hop(start, goal, self.params, self.feet)
+        except InfeasibleGoal as exn:
+            self._plan_compute_s = time.perf_counter() - began
+            rejections.append(self.reject(t, 'infeasible', str(exn), goal))
+            self._idle_t0 = t if self._idle_t0 is None else self._idle_t0
+            return False
+        except ConfigError as exn:
+            self._plan_compute_s = time.perf_counter() - began
+            rejections.append(self.reject(t, 'invalid', str(exn), goal))
+            self._idle_t0 = t if self._idle_t0 is None else self._idle_t0
+            return False
+        except BcrError as exn:
+            self._plan_compute_s = time.perf_counter() - began
+            rejections.append(self.reject(t, 'model', str(exn), goal))
+            self._idle_t0 = t if self._idle_t0 is None else self._idle_t0
+            return False
+        except Exception as exn:  # noqa: BLE001 - a planner bug must not stop the robot
+            self._plan_compute_s = time.perf_counter() - began
+            rejections.append(self.reject(t, 'internal', f'{type(exn).__name__}: {exn}', goal))
+            self._idle_t0 = t if self._idle_t0 is None else self._idle_t0
+            return False
+        self._plan_compute_s = time.perf_counter() - began
+        self._plan = plan
+        self._plan_t0 = t
+        self._planned_from = source
+        self._hop_index += 1
+        self._idle_t0 = None
+        self._last_plan_t = t
+        return True
+
+    def _sample(self, t: float) -> PlanSample:
+        if self._plan is not None:
+            return self._plan.sample(t - self._plan_t0)
+        from bcr_hop_planner.planner import standing_sample
+        return standing_sample(self._reference, 0.0)
+
+    def _hop_time(self, t: float) -> float:
+        if self._plan is not None:
+            return t - self._plan_t0
+        return t - (self._idle_t0 if self._idle_t0 is not None else t)
+
+    def _split(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        positions = np.asarray(self.robot.joint_positions(q), dtype=float)
+        velocity_of = getattr(self.robot, 'joint_velocities', None)
+        if velocity_of is not None:
+            velocities = np.asarray(velocity_of(v), dtype=float)
+        else:
+            velocities = np.asarray(v[6:], dtype=float)
+        return positions, velocities
+
+    def _track(self, t: float, sample: PlanSample, new_plan: bool, errors: list[str],
+               rejections: list[Rejection]) -> TickOutput:
+        began = time.perf_counter()
+        try:
+            result = self._ik.solve(self._q, sample, self.settings.dt)
+            q = np.array(result.q, dtype=float)
+            v = np.array(result.v, dtype=float)
+            if q.shape != self._q.shape or v.shape != (self._nv,):
+                raise BcrError(f'IK returned q of shape {q.shape} and v of shape {v.shape}, '
+                               f'expected {self._q.shape} and {(self._nv,)}')
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                raise BcrError('IK returned a non-finite configuration')
+            positions, velocities = self._split(q, v)
+        except Exception as exn:  # noqa: BLE001 - hold the last safe posture
+            ik_s = time.perf_counter() - began
+            errors.append(f'IK failed, holding the last safe posture: '
+                          f'{type(exn).__name__}: {exn}')
+            return self._fault_output(t, '; '.join(errors), rejections, ik_s)
+        ik_s = time.perf_counter() - began
+        q.setflags(write=False)
+        v.setflags(write=False)
+        self._q = q
+        self._last_safe_sample = sample
+        residuals = np.asarray(getattr(result, 'residuals', np.zeros(0)), dtype=float)
+        residual = float(np.linalg.norm(residuals)) if residuals.size else 0.0
+        zmp_xy = None if sample.zmp_in_world is None else sample.zmp_in_world[:2]
+        margin = zmp_margin(zmp_xy, np.asarray(sample.support_polygon_in_world))
+        return TickOutput(
+            t=t, mode='hopping' if self._plan is not None else 'idle', phase=sample.phase,
+            q=q, v=v, joint_names=tuple(self.robot.joint_names),
+            joint_positions=positions, joint_velocities=velocities,
+            base_position_in_world=q[0:3].copy(), base_quaternion_in_world=q[3:7].copy(),
+            sample=sample, hop_index=self._hop_index, hop_time=self._hop_time(t),
+            new_plan=new_plan, plan=self._plan, queue_length=len(self._queue),
+            com_estimate_state=self.com_estimate_state(t), planned_from=self._planned_from,
+            zmp_margin_m=margin, ik_residual=residual,
+            ik_converged=bool(getattr(result, 'converged', True)),
+            ik_iterations=int(getattr(result, 'iterations', 0)), ik_compute_s=ik_s,
+            plan_compute_s=self._plan_compute_s, last_plan_t=self._last_plan_t,
+            error='; '.join(errors), rejections=tuple(rejections))
+
+    def _fault_output(self, t: float, error: str, rejections: list[Rejection],
+                      ik_s: float = float('nan')) -> TickOutput:
+        q = self._q
+        v = np.zeros(self._nv)
+        v.setflags(write=False)
+        try:
+            positions, velocities = self._split(q, v)
+        except Exception:  # noqa: BLE001
+            positions = np.asarray(q[7:], dtype=float)
+            velocities = np.zeros(positions.shape)
+        sample = self._last_safe_sample
+        if sample is None:
+            sample = _hold_sample(self._reference, q)
+        return TickOutput(
+            t=t, mode='fault', phase=sample.phase, q=q, v=v,
+            joint_names=tuple(self.robot.joint_names), joint_positions=positions,
+            joint_velocities=velocities, base_position_in_world=q[0:3].copy(),
+            base_quaternion_in_world=q[3:7].copy(), sample=sample,
+            hop_index=self._hop_index, hop_time=self._hop_time(t), new_plan=False,
+            plan=self._plan, queue_length=len(self._queue),
+            com_estimate_state=self.com_estimate_state(t), planned_from=self._planned_from,
+            zmp_margin_m=float('nan'), ik_residual=float('nan'), ik_converged=False,
+            ik_iterations=0, ik_compute_s=ik_s, plan_compute_s=self._plan_compute_s,
+            last_plan_t=self._last_plan_t, error=error, rejections=tuple(rejections))
+
+
+def _hold_sample(reference: StartState, q: np.ndarray) -> PlanSample:
+    """A 'settled' sample at the reference state (used only before any IK succeeded)."""
+    from bcr_hop_planner.sample import sole_transform
+    left: FootPose = reference.left_foot
+    right: FootPose = reference.right_foot
+    com = reference.com.position_in_world
+    mid = 0.5 * (left.position_in_world + right.position_in_world)
+    return PlanSample(
+        t=0.0, phase='settled', com_position_in_world=com, com_velocity_in_world=np.zeros(3),
+        com_acceleration_in_world=np.zeros(3), zmp_in_world=mid,
+        transform_left_sole_to_world=sole_transform(left.position_in_world, left.yaw),
+        transform_right_sole_to_world=sole_transform(right.position_in_world, right.yaw),
+        left_in_contact=True, right_in_contact=True, trunk_yaw=0.5 * (left.yaw + right.yaw),
+        weight_trunk_attitude=1.0, weight_angular_momentum=0.0,
+        support_polygon_in_world=np.zeros((0, 2)))
