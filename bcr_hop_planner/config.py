@@ -85,6 +85,14 @@ class HopParams:
             ``'closed_form'`` (eq. 20 as printed).
         landing_correction: Iterate the plan so that the re-integrated COM ends on the goal.
         rkg_steps_per_phase: Runge-Kutta-Gill steps in each support phase (eq. 4 re-integration).
+        fz_window: Fraction of each support phase, next to lift-off/landing, over which the
+            default profile's bound on z'' + g ramps linearly from 0 to ``fz_margin`` [-],
+            in (0, 1).
+        max_hop_distance: Largest horizontal distance between the take-off and landing feet
+            midpoints [m], > 0.
+        max_yaw_change: Largest change of foot yaw in one hop [rad], > 0.
+        max_ground_change: Largest height difference between take-off and landing ground [m],
+            >= 0.
     """
 
     T1: float = 0.2
@@ -103,11 +111,16 @@ class HopParams:
     zmp_mode: str = 'constrained'
     landing_correction: bool = True
     rkg_steps_per_phase: int = 100
+    fz_window: float = 0.25
+    max_hop_distance: float = 0.15
+    max_yaw_change: float = 0.8
+    max_ground_change: float = 0.05
 
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
         for name in ('T1', 'T2', 'T', 'z1', 'z2', 'zT', 'beta', 'lift_height', 'gravity',
-                     'zmp_margin', 'fz_margin'):
+                     'zmp_margin', 'fz_margin', 'fz_window', 'max_hop_distance',
+                     'max_yaw_change', 'max_ground_change'):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         q = as_vector('q', self.q, 4)
         object.__setattr__(self, 'q', tuple(float(v) for v in q))
@@ -140,6 +153,18 @@ class HopParams:
             raise ConfigError(f'zmp_margin must be >= 0 m, got zmp_margin={self.zmp_margin}')
         if self.fz_margin < 0.0:
             raise ConfigError(f'fz_margin must be >= 0 m/s^2, got fz_margin={self.fz_margin}')
+        if not 0.0 < self.fz_window < 1.0:
+            raise ConfigError(f'fz_window must be in (0, 1), got fz_window={self.fz_window}')
+        if self.max_hop_distance <= 0.0:
+            raise ConfigError(
+                f'max_hop_distance must be > 0 m, got max_hop_distance={self.max_hop_distance}')
+        if self.max_yaw_change <= 0.0:
+            raise ConfigError(
+                f'max_yaw_change must be > 0 rad, got max_yaw_change={self.max_yaw_change}')
+        if self.max_ground_change < 0.0:
+            raise ConfigError(
+                f'max_ground_change must be >= 0 m, got max_ground_change='
+                f'{self.max_ground_change}')
         if self.vertical_mode not in VERTICAL_MODES:
             raise ConfigError(
                 f'vertical_mode must be one of {VERTICAL_MODES}, got {self.vertical_mode!r}')

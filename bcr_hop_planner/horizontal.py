@@ -1,0 +1,311 @@
+"""Horizontal COM and ZMP of one hop by Boundary Condition Relaxation (Sec. II-C).
+
+One axis (x; y is identical) with omega constant in each support phase (w0 on [0, T1], wT on
+[T2, T]):
+
+* ZMP (eq. 13): ``xZ(t) = xZ1 - (xZ1 - xZ0) exp(-beta w0 t)`` on [0, T1] and
+  ``xZ(t) = xZT - (xZT - xZ2) exp(-beta wT (t - T2))`` on [T2, T].
+* COM (eq. 14): ``x = C11 e^{w0 t} + C12 e^{-w0 t} + gamma (xZ1 - xZ0) e^{-beta w0 t} + xZ1``,
+  ballistic ``x1 + v1 (t - T1)`` in flight, and the same form with ``C21, C22, xZT, xZ2`` and
+  ``s = t - T2`` in the landing phase; ``gamma = 1 / (beta^2 - 1)``.
+
+:func:`bcr_system` builds the 8x8 system of the boundary conditions (eq. 16-17) in code, with
+unknowns ``eta = [C11, C12, xZ0, x1, v1, C21, C22, xZT]`` (v1 in m/s) and parameters
+``p = [x0, v0/w0, xZ1, xZ2, xT, vT/wT]``, and solves it once for all six parameters
+(``eta = M p``). Its rows for xZ0 and xZT give ``[xZ0; xZT] = D1 chi + D2 [xT; vT/wT]`` (eq. 18).
+
+Relaxation (eq. 19-20): minimise ``1/2 (xi - dxi)^T Q^-1 (xi - dxi)`` subject to
+``D xi = D1 chi`` with ``xi = [xZ0, xZT, xT, vT/wT]`` and ``D = [I, -D2]``;
+:func:`relax_closed_form` is eq. 20 as printed. :func:`relax_constrained` is the same QP for x
+and y together (8 variables) plus the support-polygon constraint: x and y share w0 and beta, so
+on [0, T1] the planned 2-D ZMP moves on the straight segment from (xZ0, yZ0) towards
+(xZ1, yZ1), and on [T2, T] from (xZ2, yZ2) towards (xZT, yZT). The fixed ends (xZ1, yZ1) and
+(xZ2, yZ2) are the support centres, inside the polygons, so "ZMP inside the shrunk support
+polygon throughout both support phases" is exactly "(xZ0, yZ0) inside the shrunk take-off
+polygon and (xZT, yZT) inside the shrunk landing polygon": linear inequalities. If the
+closed-form optimum already satisfies them it is the constrained optimum and OSQP is skipped;
+otherwise a cached OSQP problem (fixed sparsity pattern, updated in place) is solved.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from bcr_hop_planner.exceptions import InfeasibleGoal
+
+MAX_POLYGON_EDGES = 8  # convex hull of two rectangles
+
+
+@dataclass(frozen=True)
+class BcrSystem:
+    """The BCR boundary-condition system of one hop, shared by the x and y axes.
+
+    Attributes:
+        w0: Omega of the take-off phase [1/s].
+        wT: Omega of the landing phase [1/s].
+        beta: ZMP convergence rate relative to omega [-].
+        T1: Lift-off [s].
+        T2: Landing [s].
+        T: End [s].
+        C: The 8x8 matrix of the boundary conditions (``C eta = B p``).
+        B: The 8x6 right-hand side map.
+        M: ``C^-1 B`` (8x6): eta as a linear function of p.
+        D1: Rows xZ0/xZT of M on (x0, v0/w0, xZ1, xZ2) (2x4).
+        D2: Rows xZ0/xZT of M on (xT, vT/wT) (2x2).
+    """
+
+    w0: float
+    wT: float
+    beta: float
+    T1: float
+    T2: float
+    T: float
+    C: np.ndarray
+    B: np.ndarray
+    M: np.ndarray
+    D1: np.ndarray
+    D2: np.ndarray
+
+    @property
+    def gamma(self) -> float:
+        """gamma = 1 / (beta^2 - 1) [-]."""
+        return 1.0 / (self.beta * self.beta - 1.0)
+
+    def chi(self, x0: float, v0: float, xZ1: float, xZ2: float) -> np.ndarray:
+        """Return the fixed part (x0, v0/w0, xZ1, xZ2) of p."""
+        return np.array([x0, v0 / self.w0, xZ1, xZ2])
+
+    def solve(self, x0: float, v0: float, xZ1: float, xZ2: float, xT: float,
+              vT: float) -> np.ndarray:
+        """Return eta = [C11, C12, xZ0, x1, v1, C21, C22, xZT] meeting every condition."""
+        p = np.array([x0, v0 / self.w0, xZ1, xZ2, xT, vT / self.wT])
+        return self.M @ p
+
+
+def bcr_system(w0: float, wT: float, beta: float, T1: float, T2: float,
+               T: float) -> BcrSystem:
+    """Build the boundary-condition system of eq. 16-17 from its conditions.
+
+    Rows: x(0) = x0, x'(0)/w0 = v0/w0, x(T1^-) = x1, x'(T1^-)/w0 = v1/w0,
+    x(T2^+) = x1 + v1 (T2 - T1), x'(T2^+)/wT = v1/wT, x(T) = xT, x'(T)/wT = vT/wT.
+
+    Args:
+        w0: Take-off omega [1/s], > 0.
+        wT: Landing omega [1/s], > 0.
+        beta: ZMP rate [-], > 0, != 1.
+        T1: Lift-off [s].
+        T2: Landing [s].
+        T: End [s].
+
+    Returns:
+        The system, solved for all parameters.
+    """
+    g = 1.0 / (beta * beta - 1.0)
+    bg = beta * g
+    l1 = math.exp(w0 * T1)
+    e1 = math.exp(-beta * w0 * T1)
+    ts = T - T2
+    l2 = math.exp(wT * ts)
+    e2 = math.exp(-beta * wT * ts)
+    tf = T2 - T1
+    C = np.zeros((8, 8))
+    B = np.zeros((8, 6))
+    # eta = [C11, C12, xZ0, x1, v1, C21, C22, xZT]; p = [x0, v0/w0, xZ1, xZ2, xT, vT/wT]
+    C[0, [0, 1, 2]] = [1.0, 1.0, -g]
+    B[0, [0, 2]] = [1.0, -(1.0 + g)]
+    C[1, [0, 1, 2]] = [1.0, -1.0, bg]
+    B[1, [1, 2]] = [1.0, bg]
+    C[2, [0, 1, 2, 3]] = [l1, 1.0 / l1, -g * e1, -1.0]
+    B[2, 2] = -(g * e1 + 1.0)
+    C[3, [0, 1, 2, 4]] = [l1, -1.0 / l1, bg * e1, -1.0 / w0]
+    B[3, 2] = bg * e1
+    C[4, [3, 4, 5, 6, 7]] = [-1.0, -tf, 1.0, 1.0, 1.0 + g]
+    B[4, 3] = g
+    C[5, [4, 5, 6, 7]] = [-1.0 / wT, 1.0, -1.0, -bg]
+    B[5, 3] = -bg
+    C[6, [5, 6, 7]] = [l2, 1.0 / l2, g * e2 + 1.0]
+    B[6, [3, 4]] = [g * e2, 1.0]
+    C[7, [5, 6, 7]] = [l2, -1.0 / l2, -bg * e2]
+    B[7, [3, 5]] = [-bg * e2, 1.0]
+    M = np.linalg.solve(C, B)
+    rows = M[[2, 7]]
+    return BcrSystem(w0, wT, beta, T1, T2, T, C, B, M, rows[:, :4].copy(), rows[:, 4:].copy())
+
+
+def axis_evaluate(system: BcrSystem, eta: np.ndarray, xZ1: float, xZ2: float,
+                  t: float) -> tuple[float, float, float, float | None]:
+    """Return x, x', x'' and the ZMP (None in flight) of the BCR solution at time t."""
+    c11, c12, xz0, x1, v1, c21, c22, xzt = (float(v) for v in eta)
+    g, b = system.gamma, system.beta
+    if t <= system.T1:
+        w = system.w0
+        ep, em, eb = math.exp(w * t), math.exp(-w * t), math.exp(-b * w * t)
+        k = g * (xZ1 - xz0)
+        x = c11 * ep + c12 * em + k * eb + xZ1
+        v = w * (c11 * ep - c12 * em - b * k * eb)
+        zmp = xZ1 - (xZ1 - xz0) * eb
+        return x, v, w * w * (x - zmp), zmp
+    if t < system.T2:
+        return x1 + v1 * (t - system.T1), v1, 0.0, None
+    w = system.wT
+    s = t - system.T2
+    ep, em, eb = math.exp(w * s), math.exp(-w * s), math.exp(-b * w * s)
+    k = g * (xzt - xZ2)
+    x = c21 * ep + c22 * em + k * eb + xzt
+    v = w * (c21 * ep - c22 * em - b * k * eb)
+    zmp = xzt - (xzt - xZ2) * eb
+    return x, v, w * w * (x - zmp), zmp
+
+
+def relax_closed_form(system: BcrSystem, chi: np.ndarray, dxi: np.ndarray,
+                      q: tuple[float, float, float, float]) -> np.ndarray:
+    """Return xi = dxi - Q D^T (D Q D^T)^-1 (D dxi - D1 chi) (eq. 20).
+
+    Args:
+        system: The BCR system.
+        chi: (x0, v0/w0, xZ1, xZ2).
+        dxi: Desired (xZ0, xZT, xT, vT/wT).
+        q: Diagonal of Q.
+
+    Returns:
+        xi = (xZ0, xZT, xT, vT/wT) meeting ``D xi = D1 chi``.
+    """
+    d = np.hstack([np.eye(2), -system.D2])
+    qd = np.asarray(q)[:, None] * d.T
+    s = system.D1 @ chi
+    return dxi - qd @ np.linalg.solve(d @ qd, d @ dxi - s)
+
+
+def polygon_halfplanes(polygon: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return (A, b) with ``A p <= b`` meaning p inside the CCW polygon shrunk by margin."""
+    p = np.asarray(polygon, dtype=float)
+    edges = np.roll(p, -1, axis=0) - p
+    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    return normals, np.einsum('ij,ij->i', normals, p) - margin
+
+
+def polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
+    """Signed distance of point inside a CCW convex polygon (negative outside) [m]."""
+    a, b = polygon_halfplanes(polygon, 0.0)
+    return float(np.min(b - a @ np.asarray(point, dtype=float)))
+
+
+class _ConstrainedQp:
+    """Cached OSQP problem with a fixed sparsity pattern (8 variables, 4 + 16 rows)."""
+
+    def __init__(self) -> None:
+        from scipy import sparse
+
+        self._sparse = sparse
+        n_rows = 4 + 2 * MAX_POLYGON_EDGES
+        pattern = np.zeros((n_rows, 8))
+        pattern[0:2, 0:4] = 1.0
+        pattern[2:4, 4:8] = 1.0
+        pattern[4:4 + MAX_POLYGON_EDGES, [0, 4]] = 1.0
+        pattern[4 + MAX_POLYGON_EDGES:, [1, 5]] = 1.0
+        self._a_pattern = sparse.csc_matrix(pattern)
+        self._a_rows = self._a_pattern.indices.copy()
+        self._a_cols = np.repeat(np.arange(8), np.diff(self._a_pattern.indptr))
+        self._p_pattern = sparse.triu(sparse.csc_matrix(np.eye(8)), format='csc')
+        self._solver = None
+
+    def solve(self, p_diag: np.ndarray, q_lin: np.ndarray, a_dense: np.ndarray,
+              lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
+        import osqp
+
+        a_data = a_dense[self._a_rows, self._a_cols]
+        if self._solver is None:
+            self._solver = osqp.OSQP()
+            a = self._a_pattern.copy()
+            a.data = a_data
+            p = self._p_pattern.copy()
+            p.data = p_diag.copy()
+            self._solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False,
+                               eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=20000)
+        else:
+            self._solver.update(Px=p_diag, q=q_lin, Ax=a_data, l=lower, u=upper)
+        result = self._solver.solve()
+        status = str(result.info.status)
+        if result.x is None or not status.startswith('solved'):
+            return None
+        if not np.all(np.isfinite(result.x)):
+            return None
+        return np.array(result.x)
+
+
+_QP_CACHE: dict[str, _ConstrainedQp] = {}
+
+
+def _pad(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = a.shape[0]
+    if n > MAX_POLYGON_EDGES:
+        raise InfeasibleGoal(f'support polygon has {n} edges > {MAX_POLYGON_EDGES}',
+                             condition='polygon', amount=float(n))
+    idx = np.concatenate([np.arange(n), np.full(MAX_POLYGON_EDGES - n, n - 1)])
+    return a[idx], b[idx]
+
+
+def relax_constrained(system: BcrSystem, chi_x: np.ndarray, chi_y: np.ndarray,
+                      dxi_x: np.ndarray, dxi_y: np.ndarray,
+                      q: tuple[float, float, float, float], polygon_takeoff: np.ndarray,
+                      polygon_landing: np.ndarray, margin: float,
+                      force_qp: bool = False) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Solve the relaxation QP for x and y with the ZMP inside the shrunk support polygons.
+
+    Args:
+        system: The BCR system (shared by x and y).
+        chi_x: (x0, v0/w0, xZ1, xZ2) of x.
+        chi_y: The same for y.
+        dxi_x: Desired (xZ0, xZT, xT, vT/wT) of x.
+        dxi_y: The same for y.
+        q: Diagonal of Q.
+        polygon_takeoff: CCW (N, 2) support polygon on [0, T1] [m].
+        polygon_landing: CCW (N, 2) support polygon on [T2, T] [m].
+        margin: Distance to keep inside [m].
+        force_qp: Always call OSQP, even when the closed form is feasible (for tests).
+
+    Returns:
+        (xi_x, xi_y, used_qp).
+
+    Raises:
+        InfeasibleGoal: The shrunk polygons are empty or OSQP finds no solution.
+    """
+    xi_x = relax_closed_form(system, chi_x, dxi_x, q)
+    xi_y = relax_closed_form(system, chi_y, dxi_y, q)
+    a1, b1 = polygon_halfplanes(polygon_takeoff, margin)
+    a3, b3 = polygon_halfplanes(polygon_landing, margin)
+    tol = 1e-12
+    inside = (np.all(a1 @ np.array([xi_x[0], xi_y[0]]) <= b1 + tol)
+              and np.all(a3 @ np.array([xi_x[1], xi_y[1]]) <= b3 + tol))
+    if inside and not force_qp:
+        return xi_x, xi_y, False
+    a1, b1 = _pad(a1, b1)
+    a3, b3 = _pad(a3, b3)
+    qinv = 1.0 / np.asarray(q)
+    p_diag = np.concatenate([qinv, qinv])
+    dxi = np.concatenate([dxi_x, dxi_y])
+    d = np.hstack([np.eye(2), -system.D2])
+    n_rows = 4 + 2 * MAX_POLYGON_EDGES
+    a = np.zeros((n_rows, 8))
+    a[0:2, 0:4] = d
+    a[2:4, 4:8] = d
+    a[4:4 + MAX_POLYGON_EDGES, 0] = a1[:, 0]
+    a[4:4 + MAX_POLYGON_EDGES, 4] = a1[:, 1]
+    a[4 + MAX_POLYGON_EDGES:, 1] = a3[:, 0]
+    a[4 + MAX_POLYGON_EDGES:, 5] = a3[:, 1]
+    s_x = system.D1 @ chi_x
+    s_y = system.D1 @ chi_y
+    lower = np.concatenate([s_x, s_y, np.full(2 * MAX_POLYGON_EDGES, -np.inf)])
+    upper = np.concatenate([s_x, s_y, b1, b3])
+    qp = _QP_CACHE.setdefault('qp', _ConstrainedQp())
+    x = qp.solve(p_diag, -p_diag * dxi, a, lower, upper)
+    if x is None:
+        raise InfeasibleGoal(
+            f'no relaxation keeps the ZMP {margin} m inside the support polygons '
+            f'(zmp_margin={margin}); the shrunk polygon may be empty or the start state '
+            f'too fast', condition='zmp_margin', amount=margin)
+    return x[:4], x[4:], True

@@ -1,0 +1,107 @@
+"""Runge-Kutta-Gill re-integration of eq. 4 with the time-varying w^2(t) (Sec. II-D).
+
+Gill's fourth-order method (Butcher tableau with sqrt(2)-based coefficients)::
+
+    k1 = h f(t, y)
+    k2 = h f(t + h/2, y + k1/2)
+    k3 = h f(t + h/2, y + (sqrt2 - 1)/2 k1 + (1 - sqrt2/2) k2)
+    k4 = h f(t + h, y - sqrt2/2 k2 + (1 + sqrt2/2) k3)
+    y+ = y + (k1 + (2 - sqrt2) k2 + (2 + sqrt2) k3 + k4) / 6
+
+:func:`rkg_integrate` is the plain method for any ``f`` (reference and tests). The planner uses
+:func:`support_phase_maps`: eq. 4, ``x'' = w^2(t) (x - xZ(t))`` with
+``xZ(t) = p (1 - e(t)) + r e(t)``, is linear in the augmented state ``(x, v, p, r)``, so one
+Gill step is a 4x4 matrix ``S_n``, built for all steps at once with numpy, and the state at
+every grid point is a prefix product ``P_n = S_{n-1} ... S_0`` applied to the initial state.
+The prefix products are computed by a log-depth scan. Because x and y share w^2(t) and e(t),
+the same maps serve both axes, and the end state is an affine function of the ZMP parameters,
+which the landing correction uses without integrating again.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+SQRT2 = math.sqrt(2.0)
+A31 = (SQRT2 - 1.0) / 2.0
+A32 = 1.0 - SQRT2 / 2.0
+A42 = -SQRT2 / 2.0
+A43 = 1.0 + SQRT2 / 2.0
+B2 = (2.0 - SQRT2) / 6.0
+B3 = (2.0 + SQRT2) / 6.0
+
+
+def rkg_integrate(f: Callable[[float, np.ndarray], np.ndarray], t_grid: np.ndarray,
+                  y0: np.ndarray) -> np.ndarray:
+    """Integrate y' = f(t, y) with Runge-Kutta-Gill on the given grid.
+
+    Args:
+        f: Right-hand side.
+        t_grid: Increasing times [s]; each interval is one step.
+        y0: State at t_grid[0].
+
+    Returns:
+        States at every grid time, shape (len(t_grid), len(y0)).
+    """
+    y = np.array(y0, dtype=float)
+    out = np.empty((len(t_grid), y.size))
+    out[0] = y
+    for n in range(len(t_grid) - 1):
+        t = float(t_grid[n])
+        h = float(t_grid[n + 1]) - t
+        k1 = h * f(t, y)
+        k2 = h * f(t + 0.5 * h, y + 0.5 * k1)
+        k3 = h * f(t + 0.5 * h, y + A31 * k1 + A32 * k2)
+        k4 = h * f(t + h, y + A42 * k2 + A43 * k3)
+        y = y + k1 / 6.0 + B2 * k2 + B3 * k3 + k4 / 6.0
+        out[n + 1] = y
+    return out
+
+
+def _system_matrices(w2: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """A(t) of the augmented state (x, v, p, r) for arrays of w^2 and e, shape (n, 4, 4)."""
+    a = np.zeros((w2.size, 4, 4))
+    a[:, 0, 1] = 1.0
+    a[:, 1, 0] = w2
+    a[:, 1, 2] = -w2 * (1.0 - e)
+    a[:, 1, 3] = -w2 * e
+    return a
+
+
+def support_phase_maps(t_grid: np.ndarray, w2: Callable[[np.ndarray], np.ndarray],
+                       e: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """Return the prefix products P_n (len(t_grid), 4, 4) of the Gill step matrices.
+
+    ``P_n @ (x0, v0, p, r)`` is the Gill solution at ``t_grid[n]`` of
+    ``x'' = w2(t) (x - p (1 - e(t)) - r e(t))`` started at ``t_grid[0]``.
+
+    Args:
+        t_grid: Step boundaries [s] (uniform or not).
+        w2: Vectorised w^2(t) [1/s^2].
+        e: Vectorised ZMP blending function e(t) [-].
+    """
+    t = np.asarray(t_grid, dtype=float)
+    h = np.diff(t)[:, None, None]
+    tm = t[:-1] + 0.5 * np.diff(t)
+    a1 = _system_matrices(w2(t[:-1]), e(t[:-1])) * h
+    a2 = _system_matrices(w2(tm), e(tm)) * h
+    a4 = _system_matrices(w2(t[1:]), e(t[1:])) * h
+    eye = np.eye(4)
+    k1 = a1
+    k2 = a2 @ (eye + 0.5 * k1)
+    k3 = a2 @ (eye + A31 * k1 + A32 * k2)
+    k4 = a4 @ (eye + A42 * k2 + A43 * k3)
+    steps = eye + k1 / 6.0 + B2 * k2 + B3 * k3 + k4 / 6.0
+    # inclusive prefix scan: steps[k] <- S_k ... S_0 (Hillis-Steele)
+    offset = 1
+    n = steps.shape[0]
+    while offset < n:
+        steps[offset:] = steps[offset:] @ steps[:-offset]
+        offset *= 2
+    out = np.empty((n + 1, 4, 4))
+    out[0] = eye
+    out[1:] = steps
+    return out

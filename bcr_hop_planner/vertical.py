@@ -1,0 +1,284 @@
+"""Vertical COM trajectory z(t) of one hop (Sec. II-B of the paper).
+
+Flight (T1, T2) is ballistic (eq. 9-12). Two profiles for the support phases:
+
+* ``paper``: the literal quartics of the paper. Phase 1 meets z(0), z'(0), z(T1), z'(T1) and
+  z''(T1) = -g; phase 3 meets z(T2), z'(T2), z''(T2) = -g, z(T) and z'(T). They reproduce the
+  paper and may need the feet to pull (z'' + g < 0); that is reported, not raised.
+* ``default``: never pulls. Each support phase is a quintic Hermite polynomial that also meets
+  the accelerations (z''(0) = measured start acceleration, z''(T1) = z''(T2) = -g, z''(T) = 0),
+  so z is C2 everywhere. If the quintic violates the force bound below, a bump
+  ``s^3 (h - s)^3 (d0 + d1 s + d2 s^2)`` (which leaves all six boundary values untouched) is added,
+  with ``d`` chosen by a small QP (minimum norm subject to the bound, sampled densely).
+
+Force bound of the default profile (``u = z'' + g``, proportional to the vertical ground force):
+``u(t) >= fz_margin * min(1, d(t) / (fz_window * h))`` where ``d(t)`` is the time to the nearest
+lift-off or landing instant (T1 or T2) and ``h`` the duration of that support phase. So u >= 0
+everywhere, u = 0 exactly at T1 and T2 (continuity with the flight's -g), and u >= fz_margin
+outside a window of ``fz_window * h`` seconds before lift-off and after landing. Near t = 0 the
+bound is additionally capped by ``u(0) + fz_margin * t / (fz_window * h)`` so that a measured
+start acceleration a little below the margin is accepted (a negative ``u(0)`` is not).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from bcr_hop_planner.config import HopParams
+from bcr_hop_planner.exceptions import InfeasibleGoal
+
+_N_CHECK = 200  # grid points per support phase for the bound check
+_BUMP_DEGREE = 3
+
+
+def quintic_hermite(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float,
+                    h: float) -> tuple[float, ...]:
+    """Return the 6 coefficients (ascending powers of s in [0, h]) of a quintic.
+
+    The polynomial has value/velocity/acceleration ``(p0, v0, a0)`` at s = 0 and
+    ``(p1, v1, a1)`` at s = h [m, m/s, m/s^2, s].
+    """
+    d = p1 - p0
+    c3 = (20.0 * d - (8.0 * v1 + 12.0 * v0) * h - (3.0 * a0 - a1) * h * h) / (2.0 * h ** 3)
+    c4 = (-30.0 * d + (14.0 * v1 + 16.0 * v0) * h + (3.0 * a0 - 2.0 * a1) * h * h) / (
+        2.0 * h ** 4)
+    c5 = (12.0 * d - 6.0 * (v1 + v0) * h - (a0 - a1) * h * h) / (2.0 * h ** 5)
+    return (p0, v0, 0.5 * a0, c3, c4, c5)
+
+
+def _quartic_end_acc(p0, v0, p1, v1, a1, h) -> tuple[float, ...]:
+    """Quartic meeting p, v at s=0 and p, v, a at s=h (phase 1 of the paper)."""
+    # unknowns c2, c3, c4 of p0 + v0 s + c2 s^2 + c3 s^3 + c4 s^4
+    m = np.array([[h ** 2, h ** 3, h ** 4],
+                  [2 * h, 3 * h ** 2, 4 * h ** 3],
+                  [2.0, 6 * h, 12 * h ** 2]])
+    rhs = np.array([p1 - p0 - v0 * h, v1 - v0, a1])
+    c = np.linalg.solve(m, rhs)
+    return (p0, v0, float(c[0]), float(c[1]), float(c[2]))
+
+
+def _quartic_start_acc(p0, v0, a0, p1, v1, h) -> tuple[float, ...]:
+    """Quartic meeting p, v, a at s=0 and p, v at s=h (phase 3 of the paper)."""
+    m = np.array([[h ** 3, h ** 4], [3 * h ** 2, 4 * h ** 3]])
+    rhs = np.array([p1 - p0 - v0 * h - 0.5 * a0 * h * h, v1 - v0 - a0 * h])
+    c = np.linalg.solve(m, rhs)
+    return (p0, v0, 0.5 * a0, float(c[0]), float(c[1]))
+
+
+def poly_eval(coeffs: tuple[float, ...], s: float) -> tuple[float, float, float]:
+    """Return value, first and second derivative of an ascending-power polynomial at s."""
+    p = v = a = 0.0
+    for c in reversed(coeffs):
+        a = a * s + 2.0 * v
+        v = v * s + p
+        p = p * s + c
+    return p, v, a
+
+
+def _poly_grid(coeffs: np.ndarray, s: np.ndarray, deriv: int) -> np.ndarray:
+    c = np.polynomial.polynomial.polyder(coeffs, deriv) if deriv else coeffs
+    return np.polynomial.polynomial.polyval(s, c)
+
+
+@dataclass(frozen=True)
+class VerticalProfile:
+    """Piecewise-polynomial z(t) of one hop, absolute heights in the world [m].
+
+    Attributes:
+        T1: Lift-off [s].
+        T2: Landing [s].
+        T: End of the hop [s].
+        gravity: g [m/s^2].
+        coeffs_takeoff: Ascending coefficients in s = t on [0, T1].
+        coeffs_landing: Ascending coefficients in s = t - T2 on [T2, T].
+        z1: Absolute COM height at lift-off [m].
+        z2: Absolute COM height at landing [m].
+        vz1: Vertical velocity at lift-off [m/s].
+        ground_takeoff: Take-off ground height [m].
+        ground_landing: Landing ground height [m].
+        min_fz_margin: min of z'' + g over both support phases on a fine grid [m/s^2]
+            (negative means the feet would have to pull).
+        mode: ``'default'`` or ``'paper'``.
+    """
+
+    T1: float
+    T2: float
+    T: float
+    gravity: float
+    coeffs_takeoff: tuple[float, ...]
+    coeffs_landing: tuple[float, ...]
+    z1: float
+    z2: float
+    vz1: float
+    ground_takeoff: float
+    ground_landing: float
+    min_fz_margin: float
+    mode: str
+
+    def evaluate(self, t: float) -> tuple[float, float, float]:
+        """Return z [m], z' [m/s], z'' [m/s^2] at time t (clamped to [0, T])."""
+        if t <= self.T1:
+            return poly_eval(self.coeffs_takeoff, max(t, 0.0))
+        if t < self.T2:
+            s = t - self.T1
+            g = self.gravity
+            return self.z1 + self.vz1 * s - 0.5 * g * s * s, self.vz1 - g * s, -g
+        return poly_eval(self.coeffs_landing, min(t, self.T) - self.T2)
+
+    def support_grid(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Return (t, z, z'', z - ground) on n + 1 points of each support phase (2(n+1),)."""
+        t1 = np.linspace(0.0, self.T1, n + 1)
+        t3 = np.linspace(self.T2, self.T, n + 1)
+        c1 = np.array(self.coeffs_takeoff)
+        c3 = np.array(self.coeffs_landing)
+        z = np.concatenate([_poly_grid(c1, t1, 0), _poly_grid(c3, t3 - self.T2, 0)])
+        a = np.concatenate([_poly_grid(c1, t1, 2), _poly_grid(c3, t3 - self.T2, 2)])
+        ground = np.concatenate([np.full(n + 1, self.ground_takeoff),
+                                 np.full(n + 1, self.ground_landing)])
+        return np.concatenate([t1, t3]), z, a, z - ground
+
+
+def force_lower_bound(t: np.ndarray, params: HopParams, u0: float) -> np.ndarray:
+    """Lower bound on z'' + g of the default profile at support times t [m/s^2].
+
+    See the module docstring: ``fz_margin * min(1, d / (fz_window * h))`` with d the time to
+    the nearest lift-off/landing instant, capped near t = 0 by ``u0 + fz_margin t / window``.
+    Flight times get -inf (no bound).
+    """
+    t = np.asarray(t, dtype=float)
+    w1 = params.fz_window * params.T1
+    w3 = params.fz_window * (params.T - params.T2)
+    m = params.fz_margin
+    bound = np.full(t.shape, -np.inf)
+    in1 = t <= params.T1
+    in3 = t >= params.T2
+    bound[in1] = m * np.minimum(1.0, (params.T1 - t[in1]) / w1)
+    bound[in1] = np.minimum(bound[in1], max(u0, 0.0) + m * t[in1] / w1)
+    bound[in3] = m * np.minimum(1.0, (t[in3] - params.T2) / w3)
+    return bound
+
+
+def flight_velocities(z1: float, z2: float, params: HopParams) -> tuple[float, float]:
+    """Return (vz1, vz2) of the ballistic flight from z1 at T1 to z2 at T2 (eq. 10-12)."""
+    tf = params.T2 - params.T1
+    g = params.gravity
+    return 0.5 * g * tf + (z2 - z1) / tf, -0.5 * g * tf + (z2 - z1) / tf
+
+
+def plan_vertical(z0: float, vz0: float, az0: float, params: HopParams,
+                  ground_takeoff: float, ground_landing: float,
+                  vzT: float = 0.0) -> VerticalProfile:
+    """Plan z(t) for one hop.
+
+    Args:
+        z0: Absolute start COM height [m].
+        vz0: Start vertical velocity [m/s].
+        az0: Start vertical acceleration [m/s^2] (used by the default profile only).
+        params: Hop parameters (``z1`` above the take-off ground, ``z2``/``zT`` above the
+            landing ground; ``vertical_mode`` selects the profile).
+        ground_takeoff: Take-off ground height [m].
+        ground_landing: Landing ground height [m].
+        vzT: Vertical velocity at T [m/s].
+
+    Returns:
+        The profile.
+
+    Raises:
+        InfeasibleGoal: Default mode only, when no profile meets the force bound; the
+            ``condition`` is ``'start_acceleration'`` or ``'fz_margin'`` and ``amount`` the
+            violation [m/s^2].
+    """
+    g = params.gravity
+    T1, T2, T = params.T1, params.T2, params.T
+    z1 = ground_takeoff + params.z1
+    z2 = ground_landing + params.z2
+    zT = ground_landing + params.zT
+    vz1, vz2 = flight_velocities(z1, z2, params)
+    h1, h3 = T1, T - T2
+    if params.vertical_mode == 'paper':
+        c1 = _quartic_end_acc(z0, vz0, z1, vz1, -g, h1)
+        c3 = _quartic_start_acc(z2, vz2, -g, zT, vzT, h3)
+    else:
+        u0 = az0 + g
+        if u0 < 0.0:
+            raise InfeasibleGoal(
+                f'the measured start acceleration az0={az0} m/s^2 is below -g={-g}: the feet '
+                f'would already pull (z\'\' + g = {u0})', condition='start_acceleration',
+                amount=-u0)
+        c1 = quintic_hermite(z0, vz0, az0, z1, vz1, -g, h1)
+        c3 = quintic_hermite(z2, vz2, -g, zT, vzT, 0.0, h3)
+        c1 = _enforce_bound(c1, 0.0, h1, params, u0)
+        c3 = _enforce_bound(c3, T2, h3, params, u0)
+    profile = VerticalProfile(T1, T2, T, g, tuple(float(c) for c in c1),
+                              tuple(float(c) for c in c3), z1, z2, vz1, ground_takeoff,
+                              ground_landing, 0.0, params.vertical_mode)
+    _, z, a, height = profile.support_grid(_N_CHECK)
+    if np.min(height) <= 0.0:
+        raise InfeasibleGoal(
+            f'the vertical profile takes the COM to or below the ground (min height '
+            f'{float(np.min(height))} m)', condition='com_height', amount=-float(np.min(height)))
+    object.__setattr__(profile, 'min_fz_margin', float(np.min(a + g)))
+    return profile
+
+
+def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: HopParams,
+                   u0: float) -> tuple[float, ...]:
+    """Return coeffs, plus a boundary-preserving bump if needed, meeting the force bound."""
+    g = params.gravity
+    s = np.linspace(0.0, h, _N_CHECK + 1)
+    bound = force_lower_bound(s + t_start, params, u0)
+    c = np.array(coeffs)
+    u = _poly_grid(c, s, 2) + g
+    tol = 1e-9
+    if np.all(u >= bound - tol):
+        return coeffs
+    # bump basis b_j(s) = s^3 (h - s)^3 s^j: zero value, slope and curvature at both ends
+    base = np.polynomial.polynomial.polypow([h, -1.0], 3)
+    base = np.polynomial.polynomial.polymul([0.0, 0.0, 0.0, 1.0], base)
+    basis = [np.polynomial.polynomial.polymul(base, [0.0] * j + [1.0 / h ** (6 + j)])
+             for j in range(_BUMP_DEGREE)]
+    phi = np.stack([_poly_grid(b, s, 2) for b in basis], axis=1)
+    d = _bump_qp(phi, bound - u)
+    if d is not None:
+        new = c.copy()
+        new = np.polynomial.polynomial.polyadd(new, sum(dj * b for dj, b in zip(d, basis)))
+        u_new = _poly_grid(new, s, 2) + g
+        if np.all(u_new >= bound - 1e-6):
+            return tuple(float(v) for v in new)
+        violation = float(np.max(bound - u_new))
+    else:
+        violation = float(np.max(bound - u))
+    phase = 'take-off' if t_start == 0.0 else 'landing'
+    raise InfeasibleGoal(
+        f'no vertical profile keeps z\'\' + g >= the force bound in the {phase} support phase '
+        f'(fz_margin={params.fz_margin} m/s^2, fz_window={params.fz_window}): violated by '
+        f'{violation:.4g} m/s^2; lower the hop height/flight time or fz_margin',
+        condition='fz_margin', amount=violation)
+
+
+def _bump_qp(phi: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
+    """Minimum-norm d with phi d >= rhs (OSQP), or None if infeasible."""
+    import osqp
+    from scipy import sparse
+
+    n = phi.shape[1]
+    scale = max(1.0, float(np.max(np.abs(phi))))
+    solver = osqp.OSQP()
+    solver.setup(P=sparse.csc_matrix(np.eye(n)), q=np.zeros(n),
+                 A=sparse.csc_matrix(phi / scale), l=(rhs + 1e-4) / scale,
+                 u=np.full(rhs.shape, np.inf), verbose=False, eps_abs=1e-9, eps_rel=1e-9,
+                 polishing=True, max_iter=20000)
+    result = solver.solve()
+    if result.info.status not in ('solved', 'solved inaccurate'):
+        return None
+    if result.x is None or not np.all(np.isfinite(result.x)):
+        return None
+    return np.asarray(result.x)
+
+
+def rest_omega(height: float, gravity: float) -> float:
+    """Return sqrt(g / height) [1/s], the LIPM frequency of a COM at rest at ``height`` [m]."""
+    return math.sqrt(gravity / height)
