@@ -1,0 +1,386 @@
+"""Robot model layer: load any humanoid URDF with a floating base and name its key frames.
+
+This is the only module that parses URDF. A :class:`RobotConfig` names the two sole frames, the
+trunk frame and (optionally) the order in which actuated joints are published; the same code
+serves the shipped UT-mu2-like robot and any other biped (e.g. Talos from example-robot-data).
+
+Conventions: pinocchio's free-flyer, so ``q = [base position (3), base quaternion xyzw (4),
+joint positions]`` and ``v = [base linear (3), base angular (3), joint velocities]`` in the
+base (LOCAL) frame. Sole frames sit at the sole centre, on the ground plane when standing, with
+z up and x forward. Placements ``oMf`` read "frame f in the world o".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import os
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from bcr_hop_planner.exceptions import ModelError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from bcr_hop_planner.config import StartState
+
+#: Fraction of the way from the neutral joint position to the middle of the joint range used as
+#: the posture reference when the config gives none (bends knees away from their singularity).
+SEED_FRACTION_TO_MID_RANGE = 0.25
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Names of the frames the IK needs, and the published joint order.
+
+    Attributes:
+        left_sole_frame: Frame at the centre of the left sole (z up, on the ground).
+        right_sole_frame: Frame at the centre of the right sole.
+        trunk_frame: Frame whose attitude the trunk task regulates (roll = pitch = 0).
+        joint_names: Order of the actuated joints (every 1-DoF joint exactly once);
+            ``None`` keeps the URDF (pinocchio) order.
+        characteristic_length: l of eq. 25, e.g. the robot height [m], > 0.
+        reference_posture: Weak posture target, one angle per entry of ``joint_names`` (or the
+            URDF order) [rad]; ``None`` moves each joint a quarter of the way from 0 to the
+            middle of its range, which bends knees off their stretched singularity.
+    """
+
+    left_sole_frame: str = 'l_sole'
+    right_sole_frame: str = 'r_sole'
+    trunk_frame: str = 'torso'
+    joint_names: tuple[str, ...] | None = None
+    characteristic_length: float = 0.54
+    reference_posture: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        """Validate types and the characteristic length."""
+        for name in ('left_sole_frame', 'right_sole_frame', 'trunk_frame'):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise ModelError(f'{name} must be a non-empty frame name, '
+                                 f'got {getattr(self, name)!r}')
+        if self.joint_names is not None:
+            names = tuple(self.joint_names)
+            if not all(isinstance(n, str) for n in names):
+                raise ModelError(f'joint_names must be strings, got {names!r}')
+            if len(set(names)) != len(names):
+                raise ModelError(f'joint_names has duplicates: {names!r}')
+            object.__setattr__(self, 'joint_names', names)
+        length = float(self.characteristic_length)
+        if not math.isfinite(length) or length <= 0.0:
+            raise ModelError(f'characteristic_length must be > 0 m, got {length=}')
+        object.__setattr__(self, 'characteristic_length', length)
+        if self.reference_posture is not None:
+            posture = tuple(float(v) for v in self.reference_posture)
+            if not all(math.isfinite(v) for v in posture):
+                raise ModelError(f'reference_posture must be finite, got {posture!r}')
+            object.__setattr__(self, 'reference_posture', posture)
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array = np.array(array, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+class RobotModel:
+    """A floating-base humanoid: pinocchio model + data, frame ids and joint bookkeeping.
+
+    Build it with :func:`load_robot` or :func:`default_robot`. Pinocchio ``data`` is owned by
+    the model object and reused by the IK; it is not thread-safe.
+
+    Attributes:
+        model: The pinocchio model (free-flyer root).
+        data: A pinocchio data for ``model`` (scratch space for the kinematics here).
+        config: The :class:`RobotConfig` used to load it.
+        joint_names: Published order of the actuated joints.
+        joint_q_indices: Index in ``q`` of each joint of ``joint_names``.
+        joint_v_indices: Index in ``v`` of each joint of ``joint_names``.
+        mass: Total mass [kg].
+        nq: Configuration size (7 + number of joints).
+        nv: Tangent size (6 + number of joints).
+        joint_position_lower: Lower position limits, ``joint_names`` order [rad or m].
+        joint_position_upper: Upper position limits [rad or m].
+        joint_velocity_limit: Velocity limits [rad/s or m/s].
+        joint_effort_limit: Effort limits [N m or N].
+        left_sole_frame_id / right_sole_frame_id / trunk_frame_id: pinocchio frame ids.
+        reference_posture: Weak posture target in ``joint_names`` order [rad].
+        characteristic_length: l of eq. 25 [m].
+    """
+
+    model: pin.Model
+    data: pin.Data
+    config: RobotConfig
+    joint_names: tuple[str, ...]
+    joint_q_indices: np.ndarray
+    joint_v_indices: np.ndarray
+    mass: float
+    nq: int
+    nv: int
+    joint_position_lower: np.ndarray
+    joint_position_upper: np.ndarray
+    joint_velocity_limit: np.ndarray
+    joint_effort_limit: np.ndarray
+    left_sole_frame_id: int
+    right_sole_frame_id: int
+    trunk_frame_id: int
+    reference_posture: np.ndarray
+    characteristic_length: float
+
+    def __init__(self, model: pin.Model, config: RobotConfig) -> None:
+        """Check the model against the config and index its joints.
+
+        Args:
+            model: A pinocchio model whose root joint is a free flyer.
+            config: Frame names and joint order.
+
+        Raises:
+            ModelError: Missing frames, unsupported joints, bad joint order or posture size.
+        """
+        if model.njoints < 2 or model.joints[1].shortname() != 'JointModelFreeFlyer':
+            raise ModelError('the model root joint must be a free flyer (floating base), got '
+                             f'{model.joints[1].shortname() if model.njoints > 1 else None!r}')
+        frame_ids = {}
+        for key in ('left_sole_frame', 'right_sole_frame', 'trunk_frame'):
+            name = getattr(config, key)
+            if not model.existFrame(name):
+                some = sorted({f.name for f in model.frames if 'sole' in f.name.lower()
+                               or 'foot' in f.name.lower() or 'torso' in f.name.lower()})[:12]
+                raise ModelError(f'{key}={name!r} is not a frame of model {model.name!r}; '
+                                 f'candidate frames: {some}')
+            frame_ids[key] = model.getFrameId(name)
+        urdf_joints = []
+        for joint_id in range(2, model.njoints):
+            joint = model.joints[joint_id]
+            if joint.nq != 1 or joint.nv != 1:
+                raise ModelError(f'joint {model.names[joint_id]!r} has nq={joint.nq}, '
+                                 f'nv={joint.nv}; only 1-DoF (revolute/prismatic) joints are '
+                                 'supported besides the floating base')
+            urdf_joints.append(model.names[joint_id])
+        if config.joint_names is None:
+            names = tuple(urdf_joints)
+        else:
+            names = config.joint_names
+            missing = sorted(set(urdf_joints) - set(names))
+            unknown = sorted(set(names) - set(urdf_joints))
+            if missing or unknown:
+                raise ModelError(f'joint_names must list every actuated joint once: '
+                                 f'{missing=} {unknown=}')
+        ids = [model.getJointId(n) for n in names]
+        q_idx = np.array([model.joints[i].idx_q for i in ids], dtype=int)
+        v_idx = np.array([model.joints[i].idx_v for i in ids], dtype=int)
+        lower = np.array(model.lowerPositionLimit)[q_idx]
+        upper = np.array(model.upperPositionLimit)[q_idx]
+        if np.any(~np.isfinite(lower)) or np.any(~np.isfinite(upper)) or np.any(lower > upper):
+            raise ModelError(f'joint position limits must be finite with lower <= upper, got '
+                             f'{lower.tolist()=} {upper.tolist()=}')
+        if config.reference_posture is None:
+            neutral = np.clip(np.zeros(len(names)), lower, upper)
+            posture = neutral + SEED_FRACTION_TO_MID_RANGE * (0.5 * (lower + upper) - neutral)
+        else:
+            posture = np.array(config.reference_posture)
+            if posture.shape != (len(names),):
+                raise ModelError(f'reference_posture must have {len(names)} entries (one per '
+                                 f'joint), got {posture.shape[0]}')
+            posture = np.clip(posture, lower, upper)
+        mass = float(sum(inertia.mass for inertia in model.inertias))
+        if not mass > 0.0:
+            raise ModelError(f'the model must have a positive mass, got {mass=}')
+        # Instance attributes
+        self.model = model
+        self.data = model.createData()
+        self.config = config
+        self.joint_names = names
+        self.joint_q_indices = _read_only(q_idx).astype(int)
+        self.joint_v_indices = _read_only(v_idx).astype(int)
+        self.joint_q_indices.setflags(write=False)
+        self.joint_v_indices.setflags(write=False)
+        self.mass = mass
+        self.nq = int(model.nq)
+        self.nv = int(model.nv)
+        self.joint_position_lower = _read_only(lower)
+        self.joint_position_upper = _read_only(upper)
+        self.joint_velocity_limit = _read_only(np.array(model.velocityLimit)[v_idx])
+        self.joint_effort_limit = _read_only(np.array(model.effortLimit)[v_idx])
+        self.left_sole_frame_id = int(frame_ids['left_sole_frame'])
+        self.right_sole_frame_id = int(frame_ids['right_sole_frame'])
+        self.trunk_frame_id = int(frame_ids['trunk_frame'])
+        self.reference_posture = _read_only(posture)
+        self.characteristic_length = config.characteristic_length
+
+    # ---- configuration helpers -------------------------------------------------------------
+    def check_configuration(self, q: np.ndarray, name: str = 'q') -> np.ndarray:
+        """Return ``q`` as a float array after checking its size and finiteness.
+
+        Raises:
+            ModelError: Wrong size or non-finite entries.
+        """
+        array = np.asarray(q, dtype=float).reshape(-1)
+        if array.shape != (self.nq,):
+            raise ModelError(f'{name} must have nq={self.nq} entries, got {array.shape[0]}')
+        if not np.all(np.isfinite(array)):
+            raise ModelError(f'{name} must be finite, got {name}={array.tolist()}')
+        return array
+
+    def joint_positions(self, q: np.ndarray) -> np.ndarray:
+        """Actuated joint positions in ``joint_names`` order [rad or m]."""
+        return self.check_configuration(q)[self.joint_q_indices].copy()
+
+    def configuration_from_joints(self, base_transform_to_world: np.ndarray,
+                                  joint_positions: np.ndarray) -> np.ndarray:
+        """Build a full ``q`` from a 4x4 base pose and joint positions (``joint_names`` order)."""
+        transform = np.asarray(base_transform_to_world, dtype=float)
+        joints = np.asarray(joint_positions, dtype=float).reshape(-1)
+        if transform.shape != (4, 4) or joints.shape != (len(self.joint_names),):
+            raise ModelError(f'expected a 4x4 transform and {len(self.joint_names)} joints, got '
+                             f'{transform.shape=} {joints.shape=}')
+        q = np.zeros(self.nq)
+        q[:7] = pin.SE3ToXYZQUAT(pin.SE3(transform[:3, :3], transform[:3, 3]))
+        q[self.joint_q_indices] = joints
+        return q
+
+    def reference_configuration(self) -> np.ndarray:
+        """Base at the origin, joints at the reference posture (soles not yet on the ground)."""
+        return self.configuration_from_joints(np.eye(4), self.reference_posture)
+
+    # ---- kinematics (use the model's own data) ---------------------------------------------
+    def _kinematics(self, q: np.ndarray) -> None:
+        q = self.check_configuration(q)
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+
+    def com_position(self, q: np.ndarray) -> np.ndarray:
+        """Centre of mass in the world [m]."""
+        q = self.check_configuration(q)
+        return np.array(pin.centerOfMass(self.model, self.data, q, False))
+
+    def frame_transform(self, q: np.ndarray, frame: str | int) -> np.ndarray:
+        """4x4 pose of a frame (name or id) in the world."""
+        self._kinematics(q)
+        frame_id = frame if isinstance(frame, (int, np.integer)) else self._frame_id(frame)
+        return np.array(self.data.oMf[int(frame_id)].homogeneous)
+
+    def left_sole_transform(self, q: np.ndarray) -> np.ndarray:
+        """4x4 pose of the left sole in the world."""
+        return self.frame_transform(q, self.left_sole_frame_id)
+
+    def right_sole_transform(self, q: np.ndarray) -> np.ndarray:
+        """4x4 pose of the right sole in the world."""
+        return self.frame_transform(q, self.right_sole_frame_id)
+
+    def trunk_transform(self, q: np.ndarray) -> np.ndarray:
+        """4x4 pose of the trunk frame in the world."""
+        return self.frame_transform(q, self.trunk_frame_id)
+
+    def _frame_id(self, name: str) -> int:
+        if not self.model.existFrame(name):
+            raise ModelError(f'frame {name!r} is not in model {self.model.name!r}')
+        return int(self.model.getFrameId(name))
+
+    def standing_configuration(self, start: 'StartState') -> np.ndarray:
+        """Full ``q`` with the soles on the start footholds and the COM at the start COM.
+
+        Solved by the weighted IK from the reference posture (trunk upright, yaw = mean foot
+        yaw, zero angular-momentum weight); a good warm start for the first tick of a plan.
+
+        Args:
+            start: Start state (COM position and the two footholds).
+
+        Returns:
+            The configuration (a new writable array).
+
+        Raises:
+            ModelError: The stance is out of reach (COM or soles missed by > 1 mm).
+        """
+        from bcr_hop_planner.ik import IkWeights, WeightedIk, sample_for_standing
+        sample = sample_for_standing(start)
+        left = sample.transform_left_sole_to_world
+        right = sample.transform_right_sole_to_world
+        # Seed: reference posture, base yawed and translated so that the soles' midpoint and
+        # the COM roughly match the targets.
+        q = self.reference_configuration()
+        self._kinematics(q)
+        com = self.com_position(q)
+        self._kinematics(q)
+        mid_sole = 0.5 * (self.data.oMf[self.left_sole_frame_id].translation
+                          + self.data.oMf[self.right_sole_frame_id].translation)
+        yaw = float(sample.trunk_yaw)
+        rotation = pin.utils.rpyToMatrix(0.0, 0.0, yaw)
+        target_mid = 0.5 * (left[:3, 3] + right[:3, 3])
+        base = np.eye(4)
+        base[:3, :3] = rotation
+        base[:3, 3] = target_mid - rotation @ mid_sole
+        base[0:2, 3] += (start.com.position_in_world[:2] - (rotation @ com + base[:3, 3])[:2])
+        q = self.configuration_from_joints(base, self.reference_posture)
+        # Many iterations with a strong null-space posture pull (tolerances below reach, so that
+        # every iteration runs), then the default settings to report the residuals.
+        settle = WeightedIk(self, IkWeights(max_iterations=150, posture=0.2, com_tolerance=1e-13,
+                                            sole_tolerance=1e-13, soft_tolerance=1e-13))
+        q = np.array(settle.solve(q, sample, dt=1.0).q)
+        result = WeightedIk(self, IkWeights(max_iterations=20)).solve(q, sample, dt=1.0)
+        q = np.array(result.q)
+        worst = max(result.residuals['com'], result.residuals['left_sole'],
+                    result.residuals['right_sole'])
+        if worst > 1e-5:
+            raise ModelError(f'cannot stand on the start footholds with the COM at '
+                             f'{start.com.position_in_world.tolist()}: residuals '
+                             f'{result.residuals}')
+        return q
+
+
+def _parse(urdf_path: str | None, urdf_xml: str | None) -> pin.Model:
+    if (urdf_path is None) == (urdf_xml is None):
+        raise ModelError(f'give exactly one of urdf_path or urdf_xml, got {urdf_path=} and '
+                         f'urdf_xml={"<text>" if urdf_xml is not None else None}')
+    if urdf_path is not None:
+        if not os.path.isfile(urdf_path):
+            raise ModelError(f'URDF file not found: {urdf_path=}')
+        with open(urdf_path, encoding='utf-8') as stream:
+            urdf_xml = stream.read()
+    if not isinstance(urdf_xml, str) or '<robot' not in urdf_xml:
+        raise ModelError('urdf_xml is not URDF text (no <robot> element): '
+                         f'{str(urdf_xml)[:80]!r}')
+    try:
+        import xml.etree.ElementTree as ElementTree
+        ElementTree.fromstring(urdf_xml.encode('utf-8') if urdf_xml.lstrip().startswith('<?xml')
+                               else urdf_xml)
+    except ElementTree.ParseError as exn:
+        raise ModelError(f'malformed URDF XML ({urdf_path or "robot_description"}): {exn}') \
+            from exn
+    try:
+        return pin.buildModelFromXML(urdf_xml, pin.JointModelFreeFlyer())
+    except (RuntimeError, ValueError) as exn:
+        raise ModelError(f'pinocchio cannot build a model from the URDF '
+                         f'({urdf_path or "robot_description"}): {exn}') from exn
+
+
+def load_robot(urdf_path: str | None = None, urdf_xml: str | None = None,
+               config: RobotConfig | None = None) -> RobotModel:
+    """Load a humanoid from a URDF file or a ``robot_description`` string.
+
+    Args:
+        urdf_path: Path to a URDF file (no meshes are loaded).
+        urdf_xml: URDF text, e.g. the ``robot_description`` parameter.
+        config: Frame names and joint order; ``RobotConfig()`` (the shipped robot's names)
+            when None.
+
+    Returns:
+        The robot model, with a free-flyer root.
+
+    Raises:
+        ModelError: Both or neither source given, missing file, malformed XML, missing frames.
+    """
+    config = RobotConfig() if config is None else config
+    if not isinstance(config, RobotConfig):
+        raise ModelError(f'config must be a RobotConfig, got {type(config).__name__}')
+    return RobotModel(_parse(urdf_path, urdf_xml), config)
+
+
+def default_urdf_path() -> str:
+    """Path of the shipped UT-mu2-like URDF."""
+    return os.path.join(os.path.dirname(os.path.abspath(__file__)), 'data', 'ut_mu2.urdf')
+
+
+def default_robot() -> RobotModel:
+    """The shipped UT-mu2-like robot (20 joints, 0.54 m, 7.5 kg)."""
+    return load_robot(default_urdf_path(), config=RobotConfig())
