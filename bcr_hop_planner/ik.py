@@ -13,10 +13,12 @@ Tasks, all imposed at every tick, stacked as weighted rows of one least-squares 
 * a weak posture term towards the robot's reference posture (resolves the redundancy).
 
 Each Newton-Raphson step is ``dq = J# e + (I - J# J) z`` with the singularity-robust (damped
-least-squares) inverse ``J# = (J^T J + k I)^-1 J^T`` of Nakamura and Hanafusa (damping ``k``) and
-the posture step ``z = w_p (q_ref - q)`` on the joints, in the tangent space (floating base included), warm-started from the previous tick. Joint
-position limits are enforced by clamping the joints that would cross them and re-solving for the
-others. The iteration stops as soon as every weighted task error is below tolerance.
+least-squares) inverse ``J# = (J^T J + k I)^-1 J^T`` of Nakamura and Hanafusa (damping ``k``)
+and the posture step ``z = w_p (q_ref - q)`` on the joints (first step of a tick only), in the
+tangent space with the floating base included, warm-started from the previous tick. Joints
+that would cross a position limit are clamped to it and the tasks are re-solved with the
+others. A tick stops as soon as the COM and soles are within tolerance and the weighted soft
+tasks (trunk, angular momentum) are met or no longer improving.
 """
 
 from __future__ import annotations
@@ -31,6 +33,20 @@ from bcr_hop_planner.config import FootGeometry, StartState
 from bcr_hop_planner.exceptions import IkError
 from bcr_hop_planner.robot_model import RobotModel
 from bcr_hop_planner.sample import PlanSample, sole_transform
+
+try:  # LAPACK Cholesky solve without numpy.linalg's per-call overhead (3 us vs 10 us).
+    from scipy.linalg.lapack import dposv as _dposv
+except ImportError:  # pragma: no cover - scipy comes with qpsolvers/pin-pink
+    _dposv = None
+
+
+def _solve_spd(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve ``matrix x = rhs`` for a symmetric positive-definite ``matrix``."""
+    if _dposv is not None:
+        _, solution, info = _dposv(matrix, rhs)
+        if info == 0:
+            return solution
+    return np.linalg.solve(matrix, rhs)
 
 #: Number of weighted task rows: COM (3), left sole (6), right sole (6), trunk (3), L (3).
 N_TASK_ROWS = 21
@@ -66,10 +82,10 @@ class IkWeights:
     trunk_attitude: float = 1.0
     angular_momentum: float = 1.0
     posture: float = 0.01
-    damping: float = 1e-8
+    damping: float = 1e-6
     max_iterations: int = 4
-    com_tolerance: float = 1e-6
-    sole_tolerance: float = 1e-6
+    com_tolerance: float = 1e-5
+    sole_tolerance: float = 1e-5
     soft_tolerance: float = 1e-6
     step_tolerance: float = 1e-5
     soft_progress: float = 0.8
@@ -207,8 +223,15 @@ class WeightedIk:
         self._left_id = robot.left_sole_frame_id
         self._right_id = robot.right_sole_frame_id
         self._trunk_id = robot.trunk_frame_id
+        self._raw_jacobian = np.zeros((N_TASK_ROWS, nv))
         self._jacobian = np.zeros((N_TASK_ROWS, nv))
         self._error = np.zeros(N_TASK_ROWS)
+        self._weighted = np.zeros(N_TASK_ROWS)
+        # Row scales; the trunk and momentum rows are set per tick from the sample's weights.
+        self._row_scale = np.zeros(N_TASK_ROWS)
+        self._row_scale[_COM] = weights.com / robot.characteristic_length
+        self._row_scale[3:15] = weights.feet
+        self._row_scale_column = self._row_scale[:, None]
         self._hessian = np.zeros((nv, nv))
         self._rhs = np.zeros((nv, 2))
         self._posture_step = np.zeros(nv)
@@ -267,30 +290,37 @@ class WeightedIk:
 
     # ---- input checks -------------------------------------------------------------------------
     def _check(self, q_prev: np.ndarray, sample: PlanSample, dt: float) -> np.ndarray:
+        """Return a normalized float copy of ``q_prev`` after validating every input."""
         try:
             q = np.array(q_prev, dtype=float).reshape(-1)
         except (TypeError, ValueError) as exn:
-            raise IkError(f'q_prev must be a vector of {self.robot.nq} numbers') from exn
-        if q.shape != (self.robot.nq,):
+            raise IkError(f'q_prev must be a vector of {self.robot.nq} numbers, '
+                          f'got {q_prev!r}') from exn
+        if q.shape[0] != self.robot.nq:
             raise IkError(f'q_prev must have nq={self.robot.nq} entries, got {q.shape[0]}')
-        if not np.all(np.isfinite(q)):
+        if not math.isfinite(q.sum()):
             raise IkError(f'q_prev must be finite, got q_prev={q.tolist()}')
-        norm = float(np.linalg.norm(q[3:7]))
+        norm = math.sqrt(q[3:7] @ q[3:7])
         if abs(norm - 1.0) > 1e-3:
-            raise IkError(f'q_prev base quaternion must be unit, got norm {norm=}')
+            raise IkError(f'q_prev base quaternion q_prev[3:7] must be unit, got {norm=}')
         q[3:7] /= norm
         if not isinstance(sample, PlanSample):
             raise IkError(f'sample must be a PlanSample, got {type(sample).__name__}')
-        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+        if (isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating))
+                or not math.isfinite(dt) or dt <= 0.0):
             raise IkError(f'dt must be a finite time step > 0 s, got {dt=}')
-        for name in ('com_position_in_world', 'transform_left_sole_to_world',
-                     'transform_right_sole_to_world'):
-            value = getattr(sample, name)
-            if not np.all(np.isfinite(value)):
-                raise IkError(f'sample.{name} must be finite, got {np.asarray(value).tolist()}')
-        for name in ('trunk_yaw', 'weight_trunk_attitude', 'weight_angular_momentum'):
-            if not math.isfinite(getattr(sample, name)):
-                raise IkError(f'sample.{name} must be finite, got {getattr(sample, name)}')
+        total = (sample.com_position_in_world.sum() + sample.transform_left_sole_to_world.sum()
+                 + sample.transform_right_sole_to_world.sum() + sample.trunk_yaw
+                 + sample.weight_trunk_attitude + sample.weight_angular_momentum)
+        if not math.isfinite(total):
+            raise IkError(
+                'sample targets must be finite, got '
+                f'com_position_in_world={sample.com_position_in_world.tolist()}, '
+                f'transform_left_sole_to_world={sample.transform_left_sole_to_world.tolist()}, '
+                f'transform_right_sole_to_world={sample.transform_right_sole_to_world.tolist()}'
+                f', trunk_yaw={sample.trunk_yaw}, '
+                f'weight_trunk_attitude={sample.weight_trunk_attitude}, '
+                f'weight_angular_momentum={sample.weight_angular_momentum}')
         return q
 
     # ---- the solver -----------------------------------------------------------------------------
@@ -311,98 +341,98 @@ class WeightedIk:
         """
         q_prev = self._check(q_prev, sample, dt)
         model, data, w = self._model, self._data, self.weights
-        s_com = w.com / self._length
-        s_feet = w.feet
+        scale = self._row_scale
         s_trunk = w.trunk_attitude * float(sample.weight_trunk_attitude)
         s_momentum = (w.angular_momentum * float(sample.weight_angular_momentum)
                       / (self._mass * self._length ** 2))
-        com_target = np.asarray(sample.com_position_in_world)
+        scale[_TRUNK] = s_trunk
+        scale[_MOMENTUM] = s_momentum
+        com_target = sample.com_position_in_world
         left_target = sample.transform_left_sole_to_world
         right_target = sample.transform_right_sole_to_world
         left_se3 = pin.SE3(left_target[:3, :3], left_target[:3, 3])
         right_se3 = pin.SE3(right_target[:3, :3], right_target[:3, 3])
         c, s = math.cos(sample.trunk_yaw), math.sin(sample.trunk_yaw)
         trunk_target = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        jac, err = self._jacobian, self._error
+        raw, jac, err, werr = self._raw_jacobian, self._jacobian, self._error, self._weighted
         joint_q, joint_v = self._joint_q, self._joint_v
-        q = q_prev.copy()
+        left_id, right_id, trunk_id = self._left_id, self._right_id, self._trunk_id
+        com_tol2 = w.com_tolerance ** 2
+        sole_tol2 = w.sole_tolerance ** 2
+        soft_tol2 = w.soft_tolerance ** 2
+        local = pin.LOCAL
+        q = q_prev
         iterations = 0
         last_step = math.inf
         last_cost = math.inf
         while True:
-            # Errors at q (cheap: kinematics, COM and momentum of the displacement so far).
-            displacement = pin.difference(model, q_prev, q)
-            pin.computeCentroidalMomentum(model, data, q, displacement)
-            pin.updateFramePlacements(model, data)
-            err[_COM] = com_target - data.com[0]
-            err[_LEFT] = pin.log6(data.oMf[self._left_id].actInv(left_se3)).vector
-            err[_RIGHT] = pin.log6(data.oMf[self._right_id].actInv(right_se3)).vector
-            err[_TRUNK] = pin.log3(data.oMf[self._trunk_id].rotation.T @ trunk_target)
-            err[_MOMENTUM] = -data.hg.angular  # dL dt - J_A dtheta, dL = 0
-            hard_ok = (abs(err[_COM]).max() <= w.com_tolerance
-                       and abs(err[3:15]).max() <= w.sole_tolerance)
-            soft_ok = (s_trunk * abs(err[_TRUNK]).max() <= w.soft_tolerance
-                       and s_momentum * abs(err[_MOMENTUM]).max() <= w.soft_tolerance)
-            soft_cost = ((s_trunk * err[_TRUNK]) @ (s_trunk * err[_TRUNK])
-                         + (s_momentum * err[_MOMENTUM]) @ (s_momentum * err[_MOMENTUM]))
-            stalled = last_step <= w.step_tolerance or soft_cost >= w.soft_progress * last_cost
-            if (hard_ok and (soft_ok or stalled)) or iterations >= w.max_iterations:
-                break
-            last_cost = soft_cost
-            # Jacobians at q (the momentum map also gives the COM Jacobian: Ag_lin = m J_com).
+            # Kinematics, COM, Jacobians and the centroidal map in one pass at q.
             centroidal_map = pin.computeCentroidalMap(model, data, q)
             pin.updateFramePlacements(model, data)
-            jac[_COM] = centroidal_map[:3]
-            jac[_COM] *= s_com / self._mass
-            jac[_LEFT] = pin.getFrameJacobian(model, data, self._left_id, pin.LOCAL)
-            jac[_RIGHT] = pin.getFrameJacobian(model, data, self._right_id, pin.LOCAL)
-            jac[3:15] *= s_feet
-            jac[_TRUNK] = pin.getFrameJacobian(model, data, self._trunk_id, pin.LOCAL)[3:]
-            jac[_TRUNK] *= s_trunk
-            jac[_MOMENTUM] = centroidal_map[3:]
-            jac[_MOMENTUM] *= s_momentum
-            err[_COM] *= s_com
-            err[3:15] *= s_feet
-            err[_TRUNK] *= s_trunk
-            err[_MOMENTUM] *= s_momentum
-            np.matmul(jac.T, jac, out=self._hessian)
-            self._hessian[np.diag_indices_from(self._hessian)] += w.damping
-            # Column 0: the SR-inverse step J# e. Column 1: J# J z for the posture step z, so that
-            # z - J# J z is z projected onto the (damped) null space of the weighted tasks.
-            posture_step = self._posture_step
+            displacement = pin.difference(model, q_prev, q)
+            err[_COM] = com_target - data.com[0]
+            err[_LEFT] = pin.log6(data.oMf[left_id].actInv(left_se3)).vector
+            err[_RIGHT] = pin.log6(data.oMf[right_id].actInv(right_se3)).vector
+            err[_TRUNK] = pin.log3(data.oMf[trunk_id].rotation.T @ trunk_target)
+            err[_MOMENTUM] = centroidal_map[3:] @ displacement  # J_A dtheta; target dL dt = 0
+            np.negative(err[_MOMENTUM], out=err[_MOMENTUM])
+            np.multiply(err, scale, out=werr)
+            com_err, left_err, right_err = err[_COM], err[_LEFT], err[_RIGHT]
+            hard_ok = (com_err @ com_err <= com_tol2 and left_err @ left_err <= sole_tol2
+                       and right_err @ right_err <= sole_tol2)
+            soft = werr[15:]
+            soft_cost = soft @ soft
+            if hard_ok and (soft_cost <= soft_tol2 or last_step <= w.step_tolerance
+                            or soft_cost >= w.soft_progress * last_cost):
+                break
+            if iterations >= w.max_iterations:
+                break
+            last_cost = soft_cost
+            # Weighted Jacobian (the momentum map's linear rows are m J_com).
+            raw[_COM] = centroidal_map[:3]
+            raw[_COM] *= 1.0 / self._mass
+            raw[_LEFT] = pin.getFrameJacobian(model, data, left_id, local)
+            raw[_RIGHT] = pin.getFrameJacobian(model, data, right_id, local)
+            raw[_TRUNK] = pin.getFrameJacobian(model, data, trunk_id, local)[3:]
+            raw[_MOMENTUM] = centroidal_map[3:]
+            np.multiply(raw, self._row_scale_column, out=jac)
+            hessian = self._hessian
+            np.matmul(jac.T, jac, out=hessian)
+            hessian.flat[::self.robot.nv + 1] += w.damping
+            # Column 0: the SR-inverse step J# e. Column 1: J# J z for the posture step z, so
+            # that z - J# J z is z projected onto the (damped) null space of the weighted tasks.
             # Posture only on the first step of a tick: later steps are pure Newton-Raphson.
+            posture_step = self._posture_step
             posture_gain = w.posture if iterations == 0 else 0.0
             posture_step[joint_v] = posture_gain * (self._posture - q[joint_q])
-            np.matmul(jac.T, err, out=self._rhs[:, 0])
-            np.matmul(self._hessian, posture_step, out=self._rhs[:, 1])
+            np.matmul(jac.T, werr, out=self._rhs[:, 0])
+            np.matmul(hessian, posture_step, out=self._rhs[:, 1])
             self._rhs[:, 1] -= w.damping * posture_step
-            solution = np.linalg.solve(self._hessian, self._rhs)
+            solution = _solve_spd(hessian, self._rhs)
             step = solution[:, 0] + posture_step - solution[:, 1]
             step = self._bounded_step(q, step)
             last_step = float(np.abs(step).max())
             q = pin.integrate(model, q, step)
             iterations += 1
-        velocity = pin.difference(model, q_prev, q) / dt
-        position_l = float(np.linalg.norm(err[0 + 3:6]))
-        rotation_l = float(np.linalg.norm(err[6:9]))
-        position_r = float(np.linalg.norm(err[9:12]))
-        rotation_r = float(np.linalg.norm(err[12:15]))
+        velocity = displacement / dt
+        position_l = math.sqrt(err[3:6] @ err[3:6])
+        rotation_l = math.sqrt(err[6:9] @ err[6:9])
+        position_r = math.sqrt(err[9:12] @ err[9:12])
+        rotation_r = math.sqrt(err[12:15] @ err[12:15])
         residuals = {
-            'com': float(np.linalg.norm(err[_COM])),
+            'com': math.sqrt(err[_COM] @ err[_COM]),
             'left_sole': math.hypot(position_l, rotation_l),
             'right_sole': math.hypot(position_r, rotation_r),
             'left_sole_position': position_l, 'left_sole_rotation': rotation_l,
             'right_sole_position': position_r, 'right_sole_rotation': rotation_r,
-            'trunk': float(np.linalg.norm(err[_TRUNK])),
-            'angular_momentum': float(np.linalg.norm(err[_MOMENTUM])) / dt,
+            'trunk': math.sqrt(err[_TRUNK] @ err[_TRUNK]),
+            'angular_momentum': math.sqrt(err[_MOMENTUM] @ err[_MOMENTUM]) / dt,
         }
-        converged = bool(residuals['com'] <= w.com_tolerance * math.sqrt(3)
-                         and max(position_l, rotation_l, position_r, rotation_r)
-                         <= w.sole_tolerance * math.sqrt(3))
+        q = np.array(q)
         q.setflags(write=False)
         velocity.setflags(write=False)
         return IkResult(q=q, v=velocity, iterations=iterations, residuals=residuals,
-                        converged=converged)
+                        converged=bool(hard_ok))
 
     def _bounded_step(self, q: np.ndarray, step: np.ndarray) -> np.ndarray:
         """Clamp the joints that would cross a limit and re-solve the tasks with the others."""
