@@ -4,7 +4,8 @@ MuJoCo compiles the URDF itself (:meth:`mujoco.MjSpec.from_string`); this module
 the spec: a free joint on the root link (floating base), a floor plane, one box per sole
 (``FootGeometry`` length x width, its bottom face on the sole frame of the pinocchio model,
 with friction), and per actuated joint a position actuator (``kp``) plus a velocity actuator
-(``kd``) whose sum is clamped to the URDF effort limit. The controller runs at
+(``kd``) and a torque actuator (feed-forward), whose sum can be clamped to the URDF effort
+limit (``SimConfig.effort_scale``). The controller runs at
 ``SimConfig.control_rate_hz`` with ``SimConfig.substeps`` physics steps per control period.
 
 Collision filter: the robot's geoms collide with the floor only (no self-collision). Every
@@ -59,6 +60,11 @@ class SimConfig:
         contact_timeconst: Contact stiffness as MuJoCo solref time constant [s].
         contact_dampratio: Contact damping ratio (solref) [-].
         gravity: Gravity acceleration [m/s^2] (keep equal to HopParams.gravity).
+        feedforward: Add inverse-dynamics feed-forward torques to the PD (see
+            :mod:`bcr_hop_planner.sim.tracking`).
+        ankle_kp: Position gain of the two joints nearest each sole (the ankle), so that a
+            sole can comply and land flat [N m/rad]; 0: use ``kp``.
+        ankle_kd: Velocity gain of the ankle joints [N m s/rad]; 0: use ``kd``.
     """
 
     control_rate_hz: float = 500.0
@@ -74,6 +80,9 @@ class SimConfig:
     contact_timeconst: float = 0.005
     contact_dampratio: float = 1.0
     gravity: float = 9.8
+    feedforward: bool = True
+    ankle_kp: float = 0.0
+    ankle_kd: float = 0.0
 
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
@@ -82,7 +91,8 @@ class SimConfig:
             value = float(getattr(self, name))
             if not math.isfinite(value) or value <= 0.0:
                 raise ConfigError(f'SimConfig.{name} must be finite and > 0, got {value!r}')
-        for name in ('kd', 'armature', 'joint_damping', 'effort_scale', 'torsional_friction'):
+        for name in ('kd', 'armature', 'joint_damping', 'effort_scale', 'torsional_friction',
+                     'ankle_kp', 'ankle_kd'):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0.0:
                 raise ConfigError(f'SimConfig.{name} must be finite and >= 0, got {value!r}')
@@ -153,6 +163,7 @@ class SimModel:
         joint_dof_adr: qvel address of each joint of ``robot.joint_names``.
         position_actuator_ids: Position actuator of each joint of ``robot.joint_names``.
         velocity_actuator_ids: Velocity actuator of each joint of ``robot.joint_names``.
+        torque_actuator_ids: Feed-forward torque actuator of each joint.
     """
 
     def __init__(self, robot, config: SimConfig = SimConfig(),
@@ -230,8 +241,20 @@ class SimModel:
             geom.density = 0.0
             geom.mass = 0.0
 
+        ankle_joints = set()
+        for sole_name in sole_frames:
+            joint_id = pin_model.frames[pin_model.getFrameId(sole_name)].parentJoint
+            for _ in range(2):
+                if joint_id <= 1:
+                    break
+                ankle_joints.add(pin_model.names[joint_id])
+                joint_id = pin_model.parents[joint_id]
         efforts = np.asarray(robot.joint_effort_limit, dtype=float)
         for index, name in enumerate(robot.joint_names):
+            kp, kd = config.kp, config.kd
+            if name in ankle_joints:
+                kp = config.ankle_kp or kp
+                kd = config.ankle_kd or kd
             joint = spec.joint(name)
             if joint is None:
                 raise ModelError(f'joint {name!r} of the pinocchio model is missing in MuJoCo')
@@ -243,10 +266,13 @@ class SimModel:
                 joint.actfrcrange = [-limit, limit]
             act = spec.add_actuator(name=f'{name}_position', target=name,
                                     trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            act.set_to_position(kp=config.kp)
+            act.set_to_position(kp=kp)
             act = spec.add_actuator(name=f'{name}_velocity', target=name,
                                     trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            act.set_to_velocity(kv=max(config.kd, 1e-9))
+            act.set_to_velocity(kv=max(kd, 1e-9))
+            act = spec.add_actuator(name=f'{name}_torque', target=name,
+                                    trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            act.set_to_motor()
         try:
             model = spec.compile()
         except Exception as exn:
@@ -293,6 +319,9 @@ class SimModel:
             [model.actuator(f'{n}_position').id for n in robot.joint_names])
         self.velocity_actuator_ids = np.array(
             [model.actuator(f'{n}_velocity').id for n in robot.joint_names])
+        self.torque_actuator_ids = np.array(
+            [model.actuator(f'{n}_torque').id for n in robot.joint_names])
+        self.ankle_joints = tuple(n for n in robot.joint_names if n in ankle_joints)
         self._pin_idx_q = pin_idx_q
         self._pin_idx_v = pin_idx_v
         self._rotation_trunk_in_base = np.array(trunk_frame.placement.rotation)
@@ -366,10 +395,19 @@ class SimModel:
         mujoco.mj_forward(self.model, data)
 
     def set_targets(self, data: mujoco.MjData, joint_positions: np.ndarray,
-                    joint_velocities: np.ndarray) -> None:
-        """Set the actuator targets, in ``robot.joint_names`` order [rad], [rad/s]."""
+                    joint_velocities: np.ndarray,
+                    joint_torques: Optional[np.ndarray] = None) -> None:
+        """Set the actuator targets, in ``robot.joint_names`` order.
+
+        Args:
+            data: The MuJoCo state.
+            joint_positions: PD position targets [rad].
+            joint_velocities: PD velocity targets [rad/s].
+            joint_torques: Feed-forward torques [N m]; None: zero.
+        """
         data.ctrl[self.position_actuator_ids] = joint_positions
         data.ctrl[self.velocity_actuator_ids] = joint_velocities
+        data.ctrl[self.torque_actuator_ids] = 0.0 if joint_torques is None else joint_torques
 
     def step_control_period(self, data: mujoco.MjData) -> None:
         """Advance the physics by one control period (``substeps`` mj_step calls)."""

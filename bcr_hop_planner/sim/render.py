@@ -1,0 +1,85 @@
+"""Offscreen rendering of simulated hops: frames and an animated GIF (Pillow).
+
+MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` when it is first imported: set
+``MUJOCO_GL=egl`` (or ``osmesa``) in the environment before anything imports ``mujoco``
+(``bcr-hop sim --render`` does it for you). On Debian the libraries are ``libegl1`` and
+``libgl1`` (EGL, with Mesa's software rasteriser when there is no GPU) or ``libosmesa6``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from bcr_hop_planner.exceptions import ConfigError
+from bcr_hop_planner.sim.mujoco_model import SimModel
+
+
+def render_frames(sim: SimModel, frames_qpos: np.ndarray, width: int = 320,
+                  height: int = 240, distance: float = 1.1, azimuth: float = 135.0,
+                  elevation: float = -15.0) -> list[np.ndarray]:
+    """Render each qpos snapshot with a camera that follows the COM horizontally.
+
+    Args:
+        sim: The simulated robot.
+        frames_qpos: (N, nq) MuJoCo qpos snapshots.
+        width / height: Image size [px].
+        distance: Camera distance to the COM [m].
+        azimuth / elevation: Camera angles [deg].
+
+    Returns:
+        N RGB images, (height, width, 3) uint8.
+
+    Raises:
+        ConfigError: Wrong snapshot size or image size.
+    """
+    frames_qpos = np.asarray(frames_qpos, dtype=float)
+    if frames_qpos.ndim != 2 or frames_qpos.shape[1] != sim.model.nq:
+        raise ConfigError(
+            f'frames_qpos must be (N, {sim.model.nq}), got shape {frames_qpos.shape}')
+    if width < 16 or height < 16:
+        raise ConfigError(f'image size too small: {width=}, {height=}')
+    data = mujoco.MjData(sim.model)
+    renderer = mujoco.Renderer(sim.model, height=height, width=width)
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.distance, camera.azimuth, camera.elevation = distance, azimuth, elevation
+    images = []
+    try:
+        for qpos in frames_qpos:
+            data.qpos[:] = qpos
+            mujoco.mj_forward(sim.model, data)
+            com = data.subtree_com[sim.root_body_id]
+            camera.lookat[:] = [com[0], com[1], 0.2]
+            renderer.update_scene(data, camera)
+            images.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return images
+
+
+def write_gif(images: Sequence[np.ndarray], path: str, fps: float = 25.0,
+              colors: int = 64) -> int:
+    """Write images as a looping animated GIF; return the file size [bytes].
+
+    Args:
+        images: RGB uint8 images of one size.
+        path: Output file.
+        fps: Frames per second [Hz].
+        colors: Palette size (smaller files with fewer colours).
+    """
+    from PIL import Image
+
+    if not images:
+        raise ConfigError('no image to write')
+    if not fps > 0.0 or not math.isfinite(fps):
+        raise ConfigError(f'fps must be > 0, got {fps=}')
+    frames = [Image.fromarray(np.asarray(image, dtype=np.uint8)).convert(
+        'P', palette=Image.Palette.ADAPTIVE, colors=colors) for image in images]
+    frames[0].save(path, save_all=True, append_images=frames[1:], loop=0,
+                   duration=int(round(1000.0 / fps)), optimize=True, disposal=1)
+    import os
+    return os.path.getsize(path)
