@@ -379,6 +379,39 @@ def _custom_data(path: Path) -> dict[str, str]:
     return {str(key): str(value) for key, value in custom.items()}
 
 
+def flat_parameters(yaml_text: str) -> dict[str, Any]:
+    """Return ``{'hop.T1': 0.2, ...}`` from a ROS 2 params file or a flat/nested YAML mapping.
+
+    A params file (``node_name: {ros__parameters: {...}}``) gives its first
+    ``ros__parameters`` block; nested mappings are joined with dots, as ROS names them.
+
+    Raises:
+        BagError: The text is not a YAML mapping.
+    """
+    import yaml
+    try:
+        values = yaml.safe_load(yaml_text) or {}
+    except yaml.YAMLError as exn:
+        raise BagError(f'parameters are not valid YAML: {exn}') from exn
+    if not isinstance(values, dict):
+        raise BagError(f'parameters must be a YAML mapping, got {type(values).__name__}')
+    for block in values.values():
+        if isinstance(block, dict) and 'ros__parameters' in block:
+            values = block['ros__parameters'] or {}
+            break
+    flat: dict[str, Any] = {}
+
+    def walk(prefix: str, node: Mapping[str, Any]) -> None:
+        for key, value in node.items():
+            name = f'{prefix}.{key}' if prefix else str(key)
+            if isinstance(value, dict):
+                walk(name, value)
+            else:
+                flat[name] = value
+    walk('', values)
+    return flat
+
+
 def copy_bag(source: Bag, path: Path | str,
              edit: Optional[Callable[[BagMessage], Optional[BagMessage]]] = None,
              custom_data: Optional[Mapping[str, str]] = None) -> Path:
