@@ -133,7 +133,9 @@ class TickOutput:
             or ``''`` (idle before any hop).
         zmp_margin_m: Signed distance of the planned ZMP inside the support polygon [m]
             (negative: outside); NaN in flight.
-        ik_residual: Norm of the IK residuals (NaN when the IK did not run).
+        ik_residual: Largest of the IK's COM [m] and sole (6D log) errors at ``q`` (NaN when
+            the IK did not run).
+        ik_residuals: The IK's residuals by task (``IkResult.residuals``).
         ik_converged: Whether the IK reported convergence.
         ik_iterations: IK iterations this tick.
         ik_compute_s: Wall time of the IK this tick [s] (diagnostics only).
@@ -163,6 +165,7 @@ class TickOutput:
     planned_from: str
     zmp_margin_m: float
     ik_residual: float
+    ik_residuals: dict
     ik_converged: bool
     ik_iterations: int
     ik_compute_s: float
@@ -182,19 +185,18 @@ def zmp_margin(zmp_xy: Optional[np.ndarray], polygon_ccw: np.ndarray) -> float:
     Returns:
         min over edges of the signed distance to the edge line; NaN if undefined.
     """
-    if zmp_xy is None or polygon_ccw.shape[0] < 3:
+    if zmp_xy is None or len(polygon_ccw) < 3:
         return float('nan')
-    point = np.asarray(zmp_xy, dtype=float)[:2]
-    a = polygon_ccw
-    b = np.roll(polygon_ccw, -1, axis=0)
-    edge = b - a
-    length = np.hypot(edge[:, 0], edge[:, 1])
-    valid = length > 1e-12
-    if not np.any(valid):
-        return float('nan')
-    rel = point - a
-    cross = edge[:, 0] * rel[:, 1] - edge[:, 1] * rel[:, 0]
-    return float(np.min(cross[valid] / length[valid]))
+    # Plain floats: faster than numpy for the 4-8 vertices of a support polygon.
+    px, py = float(zmp_xy[0]), float(zmp_xy[1])
+    vertices = [(float(x), float(y)) for x, y in polygon_ccw]
+    best = math.inf
+    for (ax, ay), (bx, by) in zip(vertices, vertices[1:] + vertices[:1]):
+        ex, ey = bx - ax, by - ay
+        length = math.hypot(ex, ey)
+        if length > 1e-12:
+            best = min(best, (ex * (py - ay) - ey * (px - ax)) / length)
+    return best if best < math.inf else float('nan')
 
 
 @dataclass
@@ -523,7 +525,7 @@ class HopController:
         if self._plan is not None:
             return self._plan.sample(t - self._plan_t0)
         from bcr_hop_planner.planner import standing_sample
-        return standing_sample(self._reference, 0.0)
+        return standing_sample(self._reference, 0.0, self.feet)
 
     def _hop_time(self, t: float) -> float:
         if self._plan is not None:
@@ -532,11 +534,7 @@ class HopController:
 
     def _split(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         positions = np.asarray(self.robot.joint_positions(q), dtype=float)
-        velocity_of = getattr(self.robot, 'joint_velocities', None)
-        if velocity_of is not None:
-            velocities = np.asarray(velocity_of(v), dtype=float)
-        else:
-            velocities = np.asarray(v[6:], dtype=float)
+        velocities = np.asarray(v, dtype=float)[np.asarray(self.robot.joint_v_indices)]
         return positions, velocities
 
     def _track(self, t: float, sample: PlanSample, new_plan: bool, errors: list[str],
@@ -562,8 +560,10 @@ class HopController:
         v.setflags(write=False)
         self._q = q
         self._last_safe_sample = sample
-        residuals = np.asarray(getattr(result, 'residuals', np.zeros(0)), dtype=float)
-        residual = float(np.linalg.norm(residuals)) if residuals.size else 0.0
+        residuals = dict(getattr(result, 'residuals', {}) or {})
+        tracked = [float(residuals[key]) for key in ('com', 'left_sole', 'right_sole')
+                   if key in residuals]
+        residual = max(tracked) if tracked else float('nan')
         zmp_xy = None if sample.zmp_in_world is None else sample.zmp_in_world[:2]
         margin = zmp_margin(zmp_xy, np.asarray(sample.support_polygon_in_world))
         return TickOutput(
@@ -574,7 +574,7 @@ class HopController:
             sample=sample, hop_index=self._hop_index, hop_time=self._hop_time(t),
             new_plan=new_plan, plan=self._plan, queue_length=len(self._queue),
             com_estimate_state=self.com_estimate_state(t), planned_from=self._planned_from,
-            zmp_margin_m=margin, ik_residual=residual,
+            zmp_margin_m=margin, ik_residual=residual, ik_residuals=residuals,
             ik_converged=bool(getattr(result, 'converged', True)),
             ik_iterations=int(getattr(result, 'iterations', 0)), ik_compute_s=ik_s,
             plan_compute_s=self._plan_compute_s, last_plan_t=self._last_plan_t,
@@ -601,7 +601,8 @@ class HopController:
             hop_index=self._hop_index, hop_time=self._hop_time(t), new_plan=False,
             plan=self._plan, queue_length=len(self._queue),
             com_estimate_state=self.com_estimate_state(t), planned_from=self._planned_from,
-            zmp_margin_m=float('nan'), ik_residual=float('nan'), ik_converged=False,
+            zmp_margin_m=float('nan'), ik_residual=float('nan'), ik_residuals={},
+            ik_converged=False,
             ik_iterations=0, ik_compute_s=ik_s, plan_compute_s=self._plan_compute_s,
             last_plan_t=self._last_plan_t, error=error, rejections=tuple(rejections))
 
@@ -621,3 +622,27 @@ def _hold_sample(reference: StartState, q: np.ndarray) -> PlanSample:
         left_in_contact=True, right_in_contact=True, trunk_yaw=0.5 * (left.yaw + right.yaw),
         weight_trunk_attitude=1.0, weight_angular_momentum=0.0,
         support_polygon_in_world=np.zeros((0, 2)))
+
+
+def plan_polylines(plan: Any, points: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Sample a hop plan for display: the COM path and the ZMP points of the support phases.
+
+    Args:
+        plan: A ``HopPlan``.
+        points: Number of sample times over ``[0, plan.duration]``, >= 2.
+
+    Returns:
+        (COM positions (points, 3), ZMP positions (M, 3) where the ZMP is defined) [m].
+
+    Raises:
+        ConfigError: ``points < 2``.
+    """
+    if isinstance(points, bool) or not isinstance(points, int) or points < 2:
+        raise ConfigError(f'points must be an integer >= 2, got {points=}')
+    com, zmp = [], []
+    for t in np.linspace(0.0, float(plan.duration), points):
+        sample = plan.sample(float(t))
+        com.append(sample.com_position_in_world)
+        if sample.zmp_in_world is not None:
+            zmp.append(sample.zmp_in_world)
+    return np.array(com).reshape(-1, 3), np.array(zmp).reshape(-1, 3)

@@ -10,6 +10,7 @@ The marker ``ns``/``id`` scheme is documented in ``msg_docs/zmp_markers.md``.
 
 from __future__ import annotations
 
+import array
 import math
 from typing import Mapping, Optional, Sequence
 
@@ -58,9 +59,24 @@ def header(stamp_ns: int, frame_id: str) -> Header:
     return Header(stamp=time_from_ns(stamp_ns), frame_id=frame_id)
 
 
-def joint_state(stamp_ns: int, names: Sequence[str], positions: np.ndarray,
-                velocities: np.ndarray) -> JointState:
-    """Return a JointState with names, positions [rad] and velocities [rad/s]; effort empty.
+def set_stamp(msg_header: Header, stamp_ns: int) -> None:
+    """Set ``msg_header.stamp`` to ``stamp_ns`` [ns] >= 0 in place (no allocation)."""
+    stamp_ns = int(stamp_ns)
+    if stamp_ns < 0:
+        raise ConfigError(f'stamp must be >= 0 ns, got {stamp_ns=}')
+    msg_header.stamp.sec = stamp_ns // NS_PER_S
+    msg_header.stamp.nanosec = stamp_ns % NS_PER_S
+
+
+def _doubles(values: np.ndarray) -> array.array:
+    out = array.array('d')
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
+
+
+def fill_joint_state(msg: JointState, stamp_ns: int, names: Sequence[str],
+                     positions: np.ndarray, velocities: np.ndarray) -> JointState:
+    """Fill ``msg`` with names, positions [rad] and velocities [rad/s]; effort stays empty.
 
     Raises:
         ConfigError: The arrays do not all have ``len(names)`` entries.
@@ -70,43 +86,71 @@ def joint_state(stamp_ns: int, names: Sequence[str], positions: np.ndarray,
     if positions.shape != (len(names),) or velocities.shape != (len(names),):
         raise ConfigError(f'joint_state needs {len(names)} positions and velocities, got '
                           f'{positions.shape=} {velocities.shape=}')
-    msg = JointState()
-    msg.header = header(stamp_ns, '')
-    msg.name = list(names)
-    msg.position = positions.tolist()
-    msg.velocity = velocities.tolist()
+    set_stamp(msg.header, stamp_ns)
+    if len(msg.name) != len(names) or tuple(msg.name) != tuple(names):
+        msg.name = list(names)
+    msg.position = _doubles(positions)
+    msg.velocity = _doubles(velocities)
     return msg
+
+
+def joint_state(stamp_ns: int, names: Sequence[str], positions: np.ndarray,
+                velocities: np.ndarray) -> JointState:
+    """Return a JointState with names, positions [rad] and velocities [rad/s]; effort empty."""
+    return fill_joint_state(JointState(), stamp_ns, names, positions, velocities)
 
 
 def _point(xyz: Sequence[float]) -> Point:
     return Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
 
 
+def _set_point(point: Point, xyz: Optional[Sequence[float]]) -> None:
+    if xyz is None:
+        point.x = point.y = point.z = float('nan')
+    else:
+        point.x, point.y, point.z = float(xyz[0]), float(xyz[1]), float(xyz[2])
+
+
+def fill_point_stamped(msg: PointStamped, stamp_ns: int, frame_id: str,
+                       xyz: Optional[Sequence[float]]) -> PointStamped:
+    """Fill a PointStamped [m]; ``xyz=None`` (undefined, e.g. the ZMP in flight) gives NaNs."""
+    set_stamp(msg.header, stamp_ns)
+    if msg.header.frame_id != frame_id:
+        msg.header.frame_id = frame_id
+    _set_point(msg.point, xyz)
+    return msg
+
+
 def point_stamped(stamp_ns: int, frame_id: str, xyz: Optional[Sequence[float]]) -> PointStamped:
     """Return a PointStamped [m]; ``xyz=None`` (undefined, e.g. the ZMP in flight) gives NaNs."""
-    nan = float('nan')
-    return PointStamped(header=header(stamp_ns, frame_id),
-                        point=_point((nan, nan, nan) if xyz is None else xyz))
+    return fill_point_stamped(PointStamped(), stamp_ns, frame_id, xyz)
+
+
+def fill_pose_stamped(msg: PoseStamped, stamp_ns: int, frame_id: str,
+                      position: Sequence[float], quaternion_xyzw: Sequence[float]
+                      ) -> PoseStamped:
+    """Fill a PoseStamped from a position [m] and a quaternion (x, y, z, w)."""
+    set_stamp(msg.header, stamp_ns)
+    if msg.header.frame_id != frame_id:
+        msg.header.frame_id = frame_id
+    _set_point(msg.pose.position, position)
+    orientation = msg.pose.orientation
+    orientation.x, orientation.y, orientation.z, orientation.w = (
+        float(value) for value in quaternion_xyzw)
+    return msg
 
 
 def pose_stamped(stamp_ns: int, frame_id: str, position: Sequence[float],
                  quaternion_xyzw: Sequence[float]) -> PoseStamped:
     """Return a PoseStamped from a position [m] and a quaternion (x, y, z, w)."""
-    msg = PoseStamped(header=header(stamp_ns, frame_id))
-    msg.pose.position = _point(position)
-    x, y, z, w = (float(value) for value in quaternion_xyzw)
-    msg.pose.orientation.x, msg.pose.orientation.y = x, y
-    msg.pose.orientation.z, msg.pose.orientation.w = z, w
-    return msg
+    return fill_pose_stamped(PoseStamped(), stamp_ns, frame_id, position, quaternion_xyzw)
 
 
-def _marker(stamp: Time, frame_id: str, ns: str, marker_id: int, marker_type: int,
-            scale: float, rgba: tuple[float, float, float, float]) -> Marker:
+def _marker(ns: str, marker_type: int, scale: float,
+            rgba: tuple[float, float, float, float]) -> Marker:
     marker = Marker()
-    marker.header.stamp = stamp
-    marker.header.frame_id = frame_id
     marker.ns = ns
-    marker.id = marker_id
+    marker.id = 0
     marker.type = marker_type
     marker.action = Marker.ADD
     marker.scale.x = scale
@@ -118,72 +162,112 @@ def _marker(stamp: Time, frame_id: str, ns: str, marker_id: int, marker_type: in
     return marker
 
 
-def _deleted(stamp: Time, frame_id: str, ns: str, marker_id: int = 0) -> Marker:
-    marker = Marker()
-    marker.header.stamp = stamp
-    marker.header.frame_id = frame_id
-    marker.ns = ns
-    marker.id = marker_id
-    marker.action = Marker.DELETE
-    return marker
+class ZmpMarkers:
+    """Builds the ``zmp_markers`` MarkerArray of each tick, reusing its message objects.
+
+    Scheme (every marker has id 0, ``header.frame_id`` = world frame, infinite lifetime):
+
+    - ``zmp_now`` (SPHERE, red, 0.02 m): planned ZMP now; DELETE in flight. Every tick.
+    - ``com_now`` (SPHERE, green, 0.03 m): planned COM now. Every tick.
+    - ``support_polygon`` (LINE_STRIP, blue, closed): support polygon at the ground height;
+      DELETE in flight. Sent when it changes and at least every ``resend_s``.
+    - ``com_trajectory`` (LINE_STRIP, green) and ``zmp_trajectory`` (POINTS, red): the COM path
+      and the ZMP points of the current hop; DELETE when idle. Sent when the plan changes and
+      at least every ``resend_s``.
+
+    Args:
+        frame_id: World frame.
+        resend_s: Longest interval between two copies of the markers sent on change [s].
+    """
+
+    def __init__(self, frame_id: str, resend_s: float = 1.0) -> None:
+        self.frame_id = frame_id
+        self.resend_ns = int(resend_s * NS_PER_S)
+        self._zmp = _marker(NS_ZMP_NOW, Marker.SPHERE, 0.02, (1.0, 0.1, 0.1, 1.0))
+        self._com = _marker(NS_COM_NOW, Marker.SPHERE, 0.03, (0.1, 0.8, 0.1, 1.0))
+        self._polygon = _marker(NS_SUPPORT_POLYGON, Marker.LINE_STRIP, 0.004,
+                                (0.2, 0.4, 1.0, 1.0))
+        self._com_path = _marker(NS_COM_TRAJECTORY, Marker.LINE_STRIP, 0.003,
+                                 (0.1, 0.8, 0.1, 0.8))
+        self._zmp_path = _marker(NS_ZMP_TRAJECTORY, Marker.POINTS, 0.006, (1.0, 0.1, 0.1, 0.8))
+        for marker in (self._zmp, self._com, self._polygon, self._com_path, self._zmp_path):
+            marker.header.frame_id = frame_id
+        self._polygon_key: Optional[bytes] = None
+        self._polygon_sent_ns: Optional[int] = None
+        self._paths_key: Optional[int] = None
+        self._paths_sent_ns: Optional[int] = None
+        self._array = MarkerArray()
+
+    def build(self, stamp_ns: int, com_in_world: Sequence[float],
+              zmp_in_world: Optional[Sequence[float]], support_polygon_in_world: np.ndarray,
+              ground_z: float, trajectories: Optional[tuple[np.ndarray, np.ndarray]],
+              trajectories_key: Optional[int]) -> MarkerArray:
+        """Return this tick's MarkerArray (the same object, refilled).
+
+        Args:
+            stamp_ns: Stamp [ns].
+            com_in_world: Planned COM now [m].
+            zmp_in_world: Planned ZMP now [m], None in flight.
+            support_polygon_in_world: (N, 2) CCW vertices [m]; N < 3 deletes the marker.
+            ground_z: Height at which the polygon is drawn [m].
+            trajectories: (COM (N, 3), ZMP (M, 3)) of the current hop [m], None when idle.
+            trajectories_key: Changes whenever ``trajectories`` change (e.g. ``id(plan)``).
+        """
+        markers = [self._zmp, self._com]
+        stamp = self._com.header.stamp
+        set_stamp(self._com.header, stamp_ns)
+        _set_point(self._com.pose.position, com_in_world)
+        self._zmp.header.stamp = stamp
+        if zmp_in_world is None:
+            self._zmp.action = Marker.DELETE
+        else:
+            self._zmp.action = Marker.ADD
+            _set_point(self._zmp.pose.position, zmp_in_world)
+        polygon = np.asarray(support_polygon_in_world, dtype=float).reshape(-1, 2)
+        key = polygon.tobytes() + np.float64(ground_z).tobytes()
+        if (key != self._polygon_key or self._polygon_sent_ns is None
+                or stamp_ns - self._polygon_sent_ns >= self.resend_ns):
+            if key != self._polygon_key:
+                self._polygon_key = key
+                if polygon.shape[0] < 3:
+                    self._polygon.action = Marker.DELETE
+                    self._polygon.points = []
+                else:
+                    self._polygon.action = Marker.ADD
+                    self._polygon.points = [Point(x=float(x), y=float(y), z=float(ground_z))
+                                            for x, y in (*polygon, polygon[0])]
+            self._polygon.header.stamp = stamp
+            self._polygon_sent_ns = stamp_ns
+            markers.append(self._polygon)
+        if (trajectories_key != self._paths_key or self._paths_sent_ns is None
+                or stamp_ns - self._paths_sent_ns >= self.resend_ns):
+            if trajectories_key != self._paths_key:
+                self._paths_key = trajectories_key
+                for marker in (self._com_path, self._zmp_path):
+                    marker.action = Marker.DELETE if trajectories is None else Marker.ADD
+                if trajectories is None:
+                    self._com_path.points = []
+                    self._zmp_path.points = []
+                else:
+                    com_points, zmp_points = trajectories
+                    self._com_path.points = [_point(p) for p in np.asarray(com_points)]
+                    self._zmp_path.points = [_point(p) for p in np.asarray(zmp_points)]
+            self._com_path.header.stamp = stamp
+            self._zmp_path.header.stamp = stamp
+            self._paths_sent_ns = stamp_ns
+            markers.extend((self._com_path, self._zmp_path))
+        self._array.markers = markers
+        return self._array
 
 
 def zmp_markers(stamp_ns: int, frame_id: str, com_in_world: Sequence[float],
                 zmp_in_world: Optional[Sequence[float]], support_polygon_in_world: np.ndarray,
-                ground_z: float, trajectories: Optional[tuple[np.ndarray, np.ndarray]] = None,
-                send_trajectories: bool = False) -> MarkerArray:
-    """Return the visualisation markers of one tick.
-
-    Args:
-        stamp_ns: Stamp [ns].
-        frame_id: World frame.
-        com_in_world: Planned COM now [m].
-        zmp_in_world: Planned ZMP now [m], None in flight (the marker is deleted).
-        support_polygon_in_world: (N, 2) CCW vertices [m]; N < 3 deletes the marker.
-        ground_z: Height at which the polygon is drawn [m].
-        trajectories: (com (N, 3), zmp (M, 3)) polylines of the current hop [m], or None
-            (idle: the trajectory markers are deleted).
-        send_trajectories: Include the trajectory markers (they change only with the plan).
-
-    Returns:
-        The MarkerArray (``zmp_now``, ``com_now``, ``support_polygon`` every tick, plus
-        ``com_trajectory`` and ``zmp_trajectory`` when ``send_trajectories``).
-    """
-    stamp = time_from_ns(stamp_ns)
-    markers = []
-    if zmp_in_world is None:
-        markers.append(_deleted(stamp, frame_id, NS_ZMP_NOW))
-    else:
-        zmp = _marker(stamp, frame_id, NS_ZMP_NOW, 0, Marker.SPHERE, 0.02, (1.0, 0.1, 0.1, 1.0))
-        zmp.pose.position = _point(zmp_in_world)
-        markers.append(zmp)
-    com = _marker(stamp, frame_id, NS_COM_NOW, 0, Marker.SPHERE, 0.03, (0.1, 0.8, 0.1, 1.0))
-    com.pose.position = _point(com_in_world)
-    markers.append(com)
-    polygon = np.asarray(support_polygon_in_world, dtype=float).reshape(-1, 2)
-    if polygon.shape[0] < 3:
-        markers.append(_deleted(stamp, frame_id, NS_SUPPORT_POLYGON))
-    else:
-        strip = _marker(stamp, frame_id, NS_SUPPORT_POLYGON, 0, Marker.LINE_STRIP, 0.004,
-                        (0.2, 0.4, 1.0, 1.0))
-        strip.points = [Point(x=float(x), y=float(y), z=float(ground_z))
-                        for x, y in (*polygon, polygon[0])]
-        markers.append(strip)
-    if send_trajectories:
-        if trajectories is None:
-            markers.append(_deleted(stamp, frame_id, NS_COM_TRAJECTORY))
-            markers.append(_deleted(stamp, frame_id, NS_ZMP_TRAJECTORY))
-        else:
-            com_points, zmp_points = trajectories
-            line = _marker(stamp, frame_id, NS_COM_TRAJECTORY, 0, Marker.LINE_STRIP, 0.003,
-                           (0.1, 0.8, 0.1, 0.8))
-            line.points = [_point(p) for p in np.asarray(com_points, dtype=float)]
-            markers.append(line)
-            dots = _marker(stamp, frame_id, NS_ZMP_TRAJECTORY, 0, Marker.POINTS, 0.006,
-                           (1.0, 0.1, 0.1, 0.8))
-            dots.points = [_point(p) for p in np.asarray(zmp_points, dtype=float)]
-            markers.append(dots)
-    return MarkerArray(markers=markers)
+                ground_z: float, trajectories: Optional[tuple[np.ndarray, np.ndarray]] = None
+                ) -> MarkerArray:
+    """Return a complete, freshly built MarkerArray (every namespace of :class:`ZmpMarkers`)."""
+    builder = ZmpMarkers(frame_id)
+    return builder.build(stamp_ns, com_in_world, zmp_in_world, support_polygon_in_world,
+                         ground_z, trajectories, None if trajectories is None else 1)
 
 
 def diagnostic_array(stamp_ns: int, level: str, message: str, values: Mapping[str, object],

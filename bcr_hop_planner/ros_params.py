@@ -158,6 +158,8 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
               'robot_description message replaces it)', read_only=True),
     ParamSpec('diagnostics_rate_hz', 10.0, 'Hz', 'rate of /diagnostics (every '
               'round(control_rate_hz / diagnostics_rate_hz) ticks)', 0.1, 1000.0, True),
+    ParamSpec('timing_log_path', '', '-', "benchmarks: write every tick's timing (k, lateness, "
+              'compute time) as CSV to this file at shutdown; empty = off', read_only=True),
     ParamSpec('start.x', 0.0, 'm', 'initial feet midpoint x in the world frame',
               -1000.0, 1000.0, True),
     ParamSpec('start.y', 0.0, 'm', 'initial feet midpoint y in the world frame',
@@ -185,6 +187,7 @@ class NodeConfig:
         urdf_path: URDF path, '' for the shipped robot.
         diagnostics_rate_hz: /diagnostics rate [Hz].
         start: Initial standing state.
+        timing_log_path: Per-tick timing CSV written at shutdown ('' = off).
     """
 
     params: HopParams
@@ -195,6 +198,7 @@ class NodeConfig:
     urdf_path: str
     diagnostics_rate_hz: float
     start: StartState
+    timing_log_path: str = ''
 
     @property
     def diagnostics_every_ticks(self) -> int:
@@ -250,7 +254,8 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
                            (float(merged['start.x']), float(merged['start.y'])),
                            float(merged['start.yaw']))
     return NodeConfig(params, feet, settings, int(rate), world_frame,
-                      str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start)
+                      str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start,
+                      str(merged['timing_log_path']))
 
 
 def declare_parameters(node: Any) -> NodeConfig:

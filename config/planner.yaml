@@ -9,6 +9,7 @@
     goal_queue_size: 16  # [-] maximum queued goals; the newest is rejected when full
     urdf_path: ''  # [-] URDF of the robot; empty = the shipped robot (a robot_description message replaces it)
     diagnostics_rate_hz: 10.0  # [Hz] rate of /diagnostics (every round(control_rate_hz / diagnostics_rate_hz) ticks)
+    timing_log_path: ''  # [-] benchmarks: write every tick's timing (k, lateness, compute time) as CSV to this file at shutdown; empty = off
     start:
       x: 0.0  # [m] initial feet midpoint x in the world frame
       y: 0.0  # [m] initial feet midpoint y in the world frame

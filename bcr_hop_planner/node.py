@@ -1,0 +1,444 @@
+"""ROS 2 node ``planner_node``: a thin rclpy adapter over :class:`HopController`.
+
+Callbacks only convert messages (:mod:`bcr_hop_planner.ros_messages`) and hand them to the
+controller; the tick (:meth:`HopPlannerNode.run_tick`) steps the controller and publishes.
+Topics, QoS, rates, frames and markers are documented in ``msg_docs/``.
+
+Timing:
+
+- **Wall clock** (``use_sim_time`` false): a dedicated control thread runs tick ``k`` at
+  ``t0 + k * 1e9 // control_rate_hz`` ns (absolute schedule on the monotonic clock, ``t0`` =
+  node clock at start), so there is no drift and a late tick does not shift later ones. If the
+  thread falls more than ``MAX_BACKLOG_S`` behind it drops the backlog (counted in
+  ``ticks_skipped``). Subscriptions and services are served by the executor thread.
+- **Sim time** (``use_sim_time`` true): lockstep with ``/clock``; on each message every tick
+  with ``t_k = t0 + k * dt <= clock`` runs (``t0`` = first clock seen), stamped ``t_k``.
+
+Inputs are applied at the first tick with ``t_k >= header.stamp`` (zero stamp: the next tick).
+``received_counts`` counts the messages taken in per subscription.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import threading
+import time
+from typing import Any, Optional
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
+                       ReliabilityPolicy)
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from bcr_hop_planner import ros_messages, ros_params
+from bcr_hop_planner.controller import HopController, plan_polylines, TickOutput
+from bcr_hop_planner.exceptions import BcrError
+
+NS_PER_S = 1_000_000_000
+MAX_BACKLOG_S = 0.1  # wall mode: drop the backlog when this far behind [s]
+TRAJECTORY_RESEND_S = 1.0  # trajectory markers are re-sent at least this often [s]
+TRAJECTORY_POINTS = 60
+TIMING_WINDOW = 2000  # ticks kept for the tick-timing diagnostics
+SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock')
+
+
+class HopPlannerNode(Node):
+    """The hop planner node (see the module docstring and ``msg_docs/``).
+
+    Args:
+        node_name: Node name.
+        **kwargs: Passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
+
+    Raises:
+        BcrError: The parameters or the robot model are invalid at start-up.
+    """
+
+    def __init__(self, node_name: str = 'planner_node', **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        config = ros_params.declare_parameters(self)
+        from bcr_hop_planner.robot_model import default_robot, load_robot
+        robot = load_robot(urdf_path=config.urdf_path) if config.urdf_path else default_robot()
+        controller = HopController(robot, config.params, config.feet, config.settings,
+                                   config.start)
+        # Instance attributes
+        self.config = config
+        self.controller = controller
+        self.received_counts: dict[str, int] = {name: 0 for name in SUBSCRIPTIONS}
+        self.ticks = 0
+        self.ticks_skipped = 0
+        self.last_tick_stamp_ns: Optional[int] = None
+        self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._lock = threading.Lock()
+        self._rate = config.control_rate_hz
+        self._t0_ns: Optional[int] = None
+        self._next_k = 0
+        self._frame = config.world_frame
+        self._trajectory_plan: Any = None
+        self._trajectories: Optional[tuple] = None
+        self._markers = ros_messages.ZmpMarkers(config.world_frame, TRAJECTORY_RESEND_S)
+        self._msg_joint_state = JointState()
+        self._msg_com = PointStamped()
+        self._msg_zmp = PointStamped()
+        self._msg_base = PoseStamped()
+        self._compute_s: deque[float] = deque(maxlen=TIMING_WINDOW)
+        self._lateness_s: deque[float] = deque(maxlen=TIMING_WINDOW)
+        self._period_s: deque[float] = deque(maxlen=TIMING_WINDOW)
+        self._last_start: Optional[float] = None
+        self._late_ticks = 0
+        self._timing_log_path = str(self.get_parameter('timing_log_path').value)
+        self._timing_log: list[tuple[int, float, float, float]] = []
+        self._last_error = ''
+        self._last_rejection = ''
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+
+        self.pub_joint_states = self.create_publisher(JointState, 'joint_states', 10)
+        self.pub_markers = self.create_publisher(MarkerArray, 'zmp_markers', 10)
+        self.pub_com = self.create_publisher(PointStamped, 'com_reference', 10)
+        self.pub_zmp = self.create_publisher(PointStamped, 'zmp_reference', 10)
+        self.pub_base = self.create_publisher(PoseStamped, 'base_pose', 10)
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        goal_qos = QoSProfile(depth=max(10, config.settings.goal_queue_size),
+                              reliability=ReliabilityPolicy.RELIABLE,
+                              history=HistoryPolicy.KEEP_LAST)
+        self.create_subscription(Odometry, 'com_state', self.com_state_callback,
+                                 qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, 'hop_goal', self.hop_goal_callback, goal_qos)
+        self.create_subscription(PoseArray, 'hop_goals', self.hop_goals_callback, goal_qos)
+        self.create_subscription(
+            String, 'robot_description', self.robot_description_callback,
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                       reliability=ReliabilityPolicy.RELIABLE))
+        self.create_service(Trigger, '~/cancel', self.cancel_callback)
+        self.add_on_set_parameters_callback(self.on_set_parameters_callback)
+        self.add_post_set_parameters_callback(self.post_set_parameters_callback)
+        self._pending_config: Optional[ros_params.NodeConfig] = None
+        if self.use_sim_time:
+            self.create_subscription(
+                Clock, '/clock', self.clock_callback,
+                QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+        else:
+            self._thread = threading.Thread(target=self._control_loop, name='bcr_control',
+                                            daemon=True)
+            self._thread.start()
+        mode = 'sim time (lockstep with /clock)' if self.use_sim_time else 'wall clock'
+        self.get_logger().info(f'planner_node: {len(robot.joint_names)} joints, {self._rate} Hz, '
+                               f'frame {self._frame!r}, {mode}')
+
+    # ------------------------------------------------------------------ time
+    def tick_stamp_ns(self, k: int) -> int:
+        """Stamp of tick ``k`` [ns] (requires ``t0``)."""
+        return self._t0_ns + (k * NS_PER_S) // self._rate
+
+    def _controller_time(self, stamp_ns: int) -> float:
+        return (stamp_ns - self._t0_ns) / NS_PER_S
+
+    def _input_time(self, stamp_ns: int) -> Optional[float]:
+        """Controller time of an input stamp; None for a zero stamp or before t0 (= now)."""
+        if stamp_ns == 0 or self._t0_ns is None:
+            return None
+        return self._controller_time(stamp_ns)
+
+    # ------------------------------------------------------------------ callbacks
+    def clock_callback(self, msg: Clock) -> None:
+        """Sim time: run every tick due up to this clock time (lockstep)."""
+        self.received_counts['clock'] += 1
+        now_ns = ros_messages.ns_from_time(msg.clock)
+        if self._t0_ns is None:
+            with self._lock:
+                self._t0_ns = now_ns
+        due = 0
+        while self.tick_stamp_ns(self._next_k) <= now_ns:
+            due += 1
+            if due > MAX_BACKLOG_S * self._rate * 100:  # /clock jumped: resynchronise
+                k_now = ((now_ns - self._t0_ns) * self._rate) // NS_PER_S
+                self.ticks_skipped += k_now - self._next_k
+                self._next_k = k_now
+            self.run_tick(self._next_k, 0.0)
+            self._next_k += 1
+
+    def com_state_callback(self, msg: Odometry) -> None:
+        """Take in a COM estimate (applied at the first tick at or after its stamp)."""
+        try:
+            com, stamp_ns = ros_messages.com_state_from_odometry(msg, self._frame)
+        except BcrError as exn:
+            self.get_logger().warning(f'com_state ignored: {exn}', throttle_duration_sec=1.0)
+            self._last_error = f'com_state ignored: {exn}'
+        else:
+            with self._lock:
+                self.controller.push_com_estimate(com, self._input_time(stamp_ns))
+        self.received_counts['com_state'] += 1
+
+    def hop_goal_callback(self, msg: PoseStamped) -> None:
+        """Queue one goal."""
+        try:
+            goal, stamp_ns = ros_messages.goal_from_pose_stamped(msg, self._frame)
+        except BcrError as exn:
+            self._reject_input('hop_goal', exn)
+        else:
+            with self._lock:
+                self.controller.push_goal(goal, self._input_time(stamp_ns))
+        self.received_counts['hop_goal'] += 1
+
+    def hop_goals_callback(self, msg: PoseArray) -> None:
+        """Queue a sequence of goals (all or nothing if one pose is malformed)."""
+        try:
+            goals, stamp_ns = ros_messages.goals_from_pose_array(msg, self._frame)
+        except BcrError as exn:
+            self._reject_input('hop_goals', exn)
+        else:
+            with self._lock:
+                self.controller.push_goals(goals, self._input_time(stamp_ns))
+        self.received_counts['hop_goals'] += 1
+
+    def _reject_input(self, topic: str, exn: BcrError) -> None:
+        with self._lock:
+            t = 0.0 if self.last_tick_stamp_ns is None else self._controller_time(
+                self.last_tick_stamp_ns)
+            rejection = self.controller.reject(t, 'invalid', f'{topic}: {exn}')
+        self._last_rejection = f'{rejection.reason}: {rejection.message}'
+        self.get_logger().warning(f'goal rejected ({rejection.reason}): {rejection.message}')
+
+    def robot_description_callback(self, msg: String) -> None:
+        """Replace the robot model (from the next tick without a hop in flight)."""
+        self.received_counts['robot_description'] += 1
+        from bcr_hop_planner.robot_model import load_robot
+        try:
+            robot = load_robot(urdf_xml=msg.data)
+        except BcrError as exn:
+            self.get_logger().warning(f'robot_description rejected, keeping the current model: '
+                                      f'{exn}')
+            self._last_error = f'robot_description rejected: {exn}'
+            return
+        with self._lock:
+            self.controller.set_robot(robot)
+        self.get_logger().info(f'robot_description accepted: {len(robot.joint_names)} joints')
+
+    def cancel_callback(self, request: Trigger.Request, response: Trigger.Response
+                        ) -> Trigger.Response:
+        """Drop the queued goals; the hop in flight finishes and the robot settles."""
+        with self._lock:
+            dropped = self.controller.cancel()
+        response.success = True
+        response.message = f'dropped {dropped} queued goal(s); the hop in flight finishes'
+        self.get_logger().info(response.message)
+        return response
+
+    def on_set_parameters_callback(self, parameters: list) -> Any:
+        """Validate a change as a whole; reject it with the reason."""
+        result, config = ros_params.validate_changes(self.get_parameter, parameters)
+        self._pending_config = config
+        return result
+
+    def post_set_parameters_callback(self, parameters: list) -> None:
+        """Apply an accepted change from the next hop."""
+        config = self._pending_config
+        if config is None:
+            return
+        with self._lock:
+            self.controller.set_params(config.params, config.feet)
+            self.controller.settings = config.settings
+        self.config = config
+
+    # ------------------------------------------------------------------ ticks
+    def _control_loop(self) -> None:
+        """Wall clock: absolute-schedule control thread."""
+        with self._lock:
+            self._t0_ns = self.get_clock().now().nanoseconds
+        t0_mono = time.monotonic_ns()
+        k = 0
+        while not self._stop.is_set():
+            target = t0_mono + (k * NS_PER_S) // self._rate
+            remaining = target - time.monotonic_ns()
+            if remaining > 0:
+                time.sleep(remaining / NS_PER_S)
+            lateness_s = (time.monotonic_ns() - target) / NS_PER_S
+            if lateness_s > MAX_BACKLOG_S:
+                skip = int(lateness_s * self._rate)
+                self.ticks_skipped += skip
+                k += skip
+                continue
+            try:
+                self.run_tick(k, lateness_s)
+            except Exception as exn:  # noqa: BLE001 - never stop publishing
+                self.get_logger().error(f'tick {k} failed: {type(exn).__name__}: {exn}',
+                                        throttle_duration_sec=1.0)
+            k += 1
+
+    def run_tick(self, k: int, lateness_s: float) -> TickOutput:
+        """Step the controller for tick ``k`` and publish everything stamped ``t_k``.
+
+        Args:
+            k: Tick index (stamp ``t0 + k * 1e9 // control_rate_hz`` ns).
+            lateness_s: How late the tick starts on its schedule [s] (wall mode; 0 in sim).
+        """
+        began = time.perf_counter()
+        stamp_ns = self.tick_stamp_ns(k)
+        with self._lock:
+            out = self.controller.step(self._controller_time(stamp_ns))
+        self._publish(out, stamp_ns)
+        self.ticks += 1
+        self.last_tick_stamp_ns = stamp_ns
+        compute_s = time.perf_counter() - began
+        self._compute_s.append(compute_s)
+        self._lateness_s.append(lateness_s)
+        if self._last_start is not None:
+            self._period_s.append(began - self._last_start)
+        self._last_start = began
+        # On time: the tick's outputs are out before the next tick is due.
+        if lateness_s + compute_s > 1.0 / self._rate:
+            self._late_ticks += 1
+        if self._timing_log_path:
+            self._timing_log.append((k, time.monotonic() - compute_s, lateness_s, compute_s))
+        if self.ticks % self.config.diagnostics_every_ticks == 0:
+            self.pub_diagnostics.publish(self._diagnostics(out, stamp_ns))
+        return out
+
+    def _publish(self, out: TickOutput, stamp_ns: int) -> None:
+        frame = self._frame
+        messages = ros_messages
+        sample = out.sample
+        self.pub_joint_states.publish(messages.fill_joint_state(
+            self._msg_joint_state, stamp_ns, out.joint_names, out.joint_positions,
+            out.joint_velocities))
+        self.pub_com.publish(messages.fill_point_stamped(
+            self._msg_com, stamp_ns, frame, sample.com_position_in_world))
+        self.pub_zmp.publish(messages.fill_point_stamped(
+            self._msg_zmp, stamp_ns, frame, sample.zmp_in_world))
+        self.pub_base.publish(messages.fill_pose_stamped(
+            self._msg_base, stamp_ns, frame, out.base_position_in_world,
+            out.base_quaternion_in_world))
+        if out.plan is not self._trajectory_plan:
+            self._trajectory_plan = out.plan
+            self._trajectories = None
+            if out.plan is not None:
+                try:
+                    self._trajectories = plan_polylines(out.plan, TRAJECTORY_POINTS)
+                except Exception as exn:  # noqa: BLE001 - display only
+                    self._last_error = f'trajectory markers: {exn}'
+        ground_z = 0.5 * (sample.transform_left_sole_to_world[2, 3]
+                          + sample.transform_right_sole_to_world[2, 3])
+        self.pub_markers.publish(self._markers.build(
+            stamp_ns, sample.com_position_in_world, sample.zmp_in_world,
+            sample.support_polygon_in_world, ground_z, self._trajectories,
+            None if out.plan is None else id(out.plan)))
+        for rejection in out.rejections:
+            self._last_rejection = f'{rejection.reason}: {rejection.message}'
+            self.get_logger().warning(f'goal rejected ({rejection.reason}): '
+                                      f'{rejection.message}')
+        if out.error:
+            if out.error != self._last_error:
+                self.get_logger().warning(f'tick: {out.error}', throttle_duration_sec=1.0)
+            self._last_error = out.error
+
+    def timing_summary(self) -> dict[str, float]:
+        """Tick compute time and lateness over the last ``TIMING_WINDOW`` ticks [us]."""
+        compute = sorted(self._compute_s)
+        late = sorted(self._lateness_s)
+        dt = 1.0 / self._rate
+        jitter = sorted(abs(period - dt) for period in self._period_s)
+        if not compute:
+            return {}
+
+        def pct(values: list[float], p: float) -> float:
+            if not values:
+                return float('nan')
+            return 1e6 * values[min(len(values) - 1, int(p * len(values)))]
+
+        return {'tick_compute_us_mean': 1e6 * sum(compute) / len(compute),
+                'tick_compute_us_p99': pct(compute, 0.99),
+                'tick_compute_us_max': 1e6 * compute[-1],
+                'tick_lateness_us_p99': pct(late, 0.99),
+                'tick_lateness_us_max': 1e6 * late[-1],
+                'tick_period_jitter_us_p50': pct(jitter, 0.5),
+                'tick_period_jitter_us_p99': pct(jitter, 0.99),
+                'tick_period_jitter_us_max': pct(jitter, 1.0)}
+
+    def _diagnostics(self, out: TickOutput, stamp_ns: int) -> DiagnosticArray:
+        controller = self.controller
+        counts = controller.rejection_counts
+        values: dict[str, object] = {
+            'mode': out.mode, 'phase': out.phase, 'hop_index': out.hop_index,
+            'hops_completed': controller.hops_completed, 'queue_length': out.queue_length,
+            'com_estimate': out.com_estimate_state, 'planned_from': out.planned_from,
+            'last_plan_time_s': out.last_plan_t, 'plan_compute_ms': 1e3 * out.plan_compute_s,
+            'ik_residual': out.ik_residual, 'ik_iterations': out.ik_iterations,
+            'ik_converged': out.ik_converged, 'ik_compute_ms': 1e3 * out.ik_compute_s,
+            'zmp_margin_m': out.zmp_margin_m, 'rejected_total': sum(counts.values()),
+            **{f'rejected_{reason}': count for reason, count in counts.items()},
+            'last_rejection': self._last_rejection, 'cancelled_goals': controller.cancelled_goals,
+            'last_error': self._last_error, 'ticks': self.ticks,
+            'ticks_late': self._late_ticks, 'ticks_skipped': self.ticks_skipped,
+            'control_rate_hz': self._rate, 'sim_time': self.use_sim_time,
+            **{key: value for key, value in self.timing_summary().items()},
+        }
+        if out.mode == 'fault':
+            level, message = 'error', f'holding the last safe posture: {out.error}'
+        elif out.com_estimate_state == 'stale' or self._last_rejection:
+            level = 'warn'
+            message = (f'{out.mode} {out.phase}; COM estimate {out.com_estimate_state}; '
+                       f'last rejection: {self._last_rejection or "none"}')
+        else:
+            level, message = 'ok', f'{out.mode} {out.phase}'
+        return ros_messages.diagnostic_array(stamp_ns, level, message, values)
+
+    def write_timing_log(self) -> None:
+        """Write the per-tick timing as CSV, if enabled.
+
+        Columns: k, start (CLOCK_MONOTONIC) [s], lateness [s], compute [s].
+        """
+        if not self._timing_log_path:
+            return
+        with open(self._timing_log_path, 'w', encoding='utf-8') as stream:
+            stream.write(f'# control_rate_hz={self._rate}\n'
+                         'k,start_monotonic_s,lateness_s,compute_s\n')
+            for k, start_s, lateness_s, compute_s in self._timing_log:
+                stream.write(f'{k},{start_s!r},{lateness_s!r},{compute_s!r}\n')
+
+    def destroy_node(self) -> None:
+        """Stop the control thread, write the timing log (if enabled), destroy the node."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        try:
+            self.write_timing_log()
+        except OSError as exn:
+            self.get_logger().error(f'cannot write timing_log_path: {exn}')
+        super().destroy_node()
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Run ``planner_node`` (``ros2 run bcr_hop_planner planner_node --ros-args ...``)."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = HopPlannerNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except BcrError as exn:
+        print(f'planner_node: error: {exn}', flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    import sys
+    sys.exit(main())
