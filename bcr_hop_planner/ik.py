@@ -29,10 +29,9 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from bcr_hop_planner.config import FootGeometry, StartState
 from bcr_hop_planner.exceptions import IkError
 from bcr_hop_planner.robot_model import RobotModel
-from bcr_hop_planner.sample import PlanSample, sole_transform
+from bcr_hop_planner.sample import PlanSample
 
 try:  # LAPACK Cholesky solve without numpy.linalg's per-call overhead (3 us vs 10 us).
     from scipy.linalg.lapack import dposv as _dposv
@@ -79,8 +78,8 @@ class IkWeights:
 
     com: float = 10.0
     feet: float = 10.0
-    trunk_attitude: float = 1.0
-    angular_momentum: float = 1.0
+    trunk_attitude: float = 0.03
+    angular_momentum: float = 3.0
     posture: float = 0.01
     damping: float = 1e-6
     max_iterations: int = 4
@@ -131,58 +130,6 @@ class IkResult:
     iterations: int
     residuals: dict[str, float] = field(default_factory=dict)
     converged: bool = False
-
-
-def _hull(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull (Andrew's monotone chain) of 2D points."""
-    pts = sorted(map(tuple, np.round(points, 12)))
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def sole_corners_in_world(transform_sole_to_world: np.ndarray,
-                          feet: FootGeometry = FootGeometry()) -> np.ndarray:
-    """The 4 sole corners (x, y) in the world [m] for a sole pose."""
-    half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * [feet.length / 2, feet.width / 2]
-    local = np.c_[half, np.zeros(4), np.ones(4)]
-    return (np.asarray(transform_sole_to_world) @ local.T).T[:, :2]
-
-
-def sample_for_standing(start: StartState, feet: FootGeometry = FootGeometry()) -> PlanSample:
-    """A PlanSample that holds the start state: both soles down, trunk upright, L free.
-
-    The trunk yaw is the mean of the two foot yaws; the ZMP is the COM ground projection.
-    """
-    left = sole_transform(start.left_foot.position_in_world, start.left_foot.yaw)
-    right = sole_transform(start.right_foot.position_in_world, start.right_foot.yaw)
-    yaw = math.atan2(math.sin(start.left_foot.yaw) + math.sin(start.right_foot.yaw),
-                     math.cos(start.left_foot.yaw) + math.cos(start.right_foot.yaw))
-    com = start.com.position_in_world
-    polygon = _hull(np.vstack([sole_corners_in_world(left, feet),
-                               sole_corners_in_world(right, feet)]))
-    return PlanSample(
-        t=0.0, phase='settled', com_position_in_world=com,
-        com_velocity_in_world=np.zeros(3), com_acceleration_in_world=np.zeros(3),
-        zmp_in_world=np.array([com[0], com[1], start.ground_height]),
-        transform_left_sole_to_world=left, transform_right_sole_to_world=right,
-        left_in_contact=True, right_in_contact=True, trunk_yaw=yaw,
-        weight_trunk_attitude=1.0, weight_angular_momentum=0.0,
-        support_polygon_in_world=polygon)
 
 
 class WeightedIk:

@@ -290,16 +290,16 @@ class RobotModel:
             The configuration (a new writable array).
 
         Raises:
-            ModelError: The stance is out of reach (COM or soles missed by > 1 mm).
+            ModelError: The stance is out of reach (COM or soles missed by > 0.01 mm).
         """
-        from bcr_hop_planner.ik import IkWeights, WeightedIk, sample_for_standing
-        sample = sample_for_standing(start)
+        from bcr_hop_planner.ik import IkWeights, WeightedIk
+        from bcr_hop_planner.planner import standing_sample
+        sample = standing_sample(start)
         left = sample.transform_left_sole_to_world
         right = sample.transform_right_sole_to_world
         # Seed: reference posture, base yawed and translated so that the soles' midpoint and
         # the COM roughly match the targets.
         q = self.reference_configuration()
-        self._kinematics(q)
         com = self.com_position(q)
         self._kinematics(q)
         mid_sole = 0.5 * (self.data.oMf[self.left_sole_frame_id].translation
@@ -312,12 +312,16 @@ class RobotModel:
         base[:3, 3] = target_mid - rotation @ mid_sole
         base[0:2, 3] += (start.com.position_in_world[:2] - (rotation @ com + base[:3, 3])[:2])
         q = self.configuration_from_joints(base, self.reference_posture)
-        # Many iterations with a strong null-space posture pull (tolerances below reach, so that
-        # every iteration runs), then the default settings to report the residuals.
-        settle = WeightedIk(self, IkWeights(max_iterations=150, posture=0.2, com_tolerance=1e-13,
-                                            sole_tolerance=1e-13, soft_tolerance=1e-13))
-        q = np.array(settle.solve(q, sample, dt=1.0).q)
-        result = WeightedIk(self, IkWeights(max_iterations=20)).solve(q, sample, dt=1.0)
+        # Repeated ticks, each with a strong null-space posture pull (the posture step is taken
+        # once per tick; tolerances below reach so that every tick steps), trunk upright; then
+        # the default settings to report the residuals.
+        settle = WeightedIk(self, IkWeights(max_iterations=3, posture=0.3, trunk_attitude=1.0,
+                                            com_tolerance=1e-14,
+                                            sole_tolerance=1e-14, soft_tolerance=1e-14))
+        for _ in range(60):
+            q = np.array(settle.solve(q, sample, dt=1.0).q)
+        result = WeightedIk(self, IkWeights(max_iterations=20, trunk_attitude=1.0)).solve(
+            q, sample, dt=1.0)
         q = np.array(result.q)
         worst = max(result.residuals['com'], result.residuals['left_sole'],
                     result.residuals['right_sole'])
