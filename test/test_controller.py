@@ -1,0 +1,239 @@
+"""HopController: queue, sequencing, replanning from the COM estimate, cancel, never raising."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bcr_hop_planner.config import ComState, HopGoal, HopParams, standing_start
+from bcr_hop_planner.controller import (ControllerSettings, HopController, plan_polylines,
+                                        zmp_margin)
+from bcr_hop_planner.exceptions import ConfigError, IkError
+from bcr_hop_planner.robot_model import default_robot
+
+RATE_HZ = 100.0  # coarse ticks keep the suite fast; the node runs the same code at 500-1000 Hz
+DT = 1.0 / RATE_HZ
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return default_robot()
+
+
+def make(robot, **settings) -> HopController:
+    return HopController(robot, settings=ControllerSettings(RATE_HZ, **settings))
+
+
+def goal(x: float, y: float = 0.0, yaw: float = 0.0) -> HopGoal:
+    return HopGoal(np.array([x, y]), yaw=yaw)
+
+
+def run(controller: HopController, ticks: int, k0: int = 0) -> list:
+    return [controller.step((k0 + k) * DT) for k in range(ticks)]
+
+
+def test_idle_holds_a_standing_posture_and_publishes_every_joint(robot):
+    controller = make(robot)
+    outs = run(controller, 5)
+    for out in outs:
+        assert out.mode == 'idle' and out.phase == 'settled' and out.error == ''
+        assert out.joint_names == robot.joint_names
+        assert out.joint_positions.shape == (len(robot.joint_names),)
+        assert np.all(np.isfinite(out.q))
+        np.testing.assert_allclose(out.sample.com_position_in_world, [0.0, 0.0, 0.26])
+    np.testing.assert_allclose(outs[-1].q, outs[-2].q, atol=1e-9)
+    np.testing.assert_allclose(outs[-1].joint_velocities, 0.0, atol=1e-6)
+
+
+def test_hops_run_back_to_back_and_the_com_reaches_the_last_goal(robot):
+    controller = make(robot)
+    controller.push_goals([goal(0.04), goal(0.08), goal(0.12)])
+    outs = run(controller, 170)
+    starts = [k for k, out in enumerate(outs) if out.new_plan]
+    per_hop = int(round(HopParams().T / DT))
+    assert starts == [0, per_hop, 2 * per_hop]  # no idle tick between hops
+    assert all(out.mode == 'hopping' for out in outs[:3 * per_hop])
+    assert outs[-1].mode == 'idle' and controller.hops_completed == 3
+    np.testing.assert_allclose(outs[-1].sample.com_position_in_world[:2], [0.12, 0.0],
+                               atol=2e-3)
+    # the reference never jumps, even across hop boundaries (ballistic speeds < 2 m/s)
+    com = np.array([out.sample.com_position_in_world for out in outs])
+    assert np.max(np.linalg.norm(np.diff(com, axis=0), axis=1)) < 2.0 * DT
+    assert all(out.error == '' for out in outs)
+
+
+def test_overflow_rejects_the_newest_goals_and_counts_them(robot):
+    controller = make(robot, goal_queue_size=2)
+    controller.push_goals([goal(0.02), goal(0.04), goal(0.06), goal(0.08)])
+    out = controller.step(0.0)
+    assert controller.rejection_counts['queue_full'] == 2
+    assert [r.reason for r in out.rejections] == ['queue_full', 'queue_full']
+    assert 'goal_queue_size=2' in out.rejections[0].message
+    # the two oldest were kept, in order: one is in flight, one is queued
+    assert out.plan.goal.landing_midpoint_in_world[0] == pytest.approx(0.02)
+    assert controller.queue_length == 1
+
+
+def test_an_infeasible_goal_is_rejected_with_its_reason_and_the_queue_goes_on(robot):
+    controller = make(robot)
+    controller.push_goals([goal(1.5), goal(0.03)])
+    first = controller.step(0.0)
+    assert first.mode == 'idle' and controller.rejection_counts['infeasible'] == 1
+    assert first.rejections[0].reason == 'infeasible' and first.rejections[0].message
+    assert first.rejections[0].goal.landing_midpoint_in_world[0] == 1.5
+    second = controller.step(DT)
+    assert second.new_plan and second.plan.goal.landing_midpoint_in_world[0] == 0.03
+
+
+def test_each_hop_is_planned_from_the_fresh_com_estimate_position_and_velocity(robot):
+    controller = make(robot, com_state_timeout_s=0.05)
+    estimate = ComState(np.array([0.004, -0.003, 0.262]), np.array([0.05, -0.02, 0.01]))
+    controller.push_com_estimate(estimate, stamp_s=0.0)
+    controller.push_goal(goal(0.05))
+    out = controller.step(0.0)
+    assert out.planned_from == 'estimate' and out.com_estimate_state == 'fresh'
+    np.testing.assert_array_equal(out.plan.start.com.position_in_world,
+                                  estimate.position_in_world)
+    np.testing.assert_array_equal(out.plan.start.com.velocity_in_world,
+                                  estimate.velocity_in_world)
+
+
+def test_a_stale_estimate_falls_back_to_the_reference_state_and_says_so(robot):
+    controller = make(robot, com_state_timeout_s=0.05)
+    controller.push_com_estimate(ComState(np.array([0.01, 0.0, 0.26])), stamp_s=0.0)
+    run(controller, 10)  # 0.09 s later the estimate is stale
+    controller.push_goal(goal(0.05))
+    out = controller.step(10 * DT)
+    assert out.com_estimate_state == 'stale' and out.planned_from == 'reference'
+    np.testing.assert_array_equal(out.plan.start.com.position_in_world,
+                                  controller.reference_state.com.position_in_world)
+
+
+def test_inputs_take_effect_at_the_first_tick_at_or_after_their_stamp(robot):
+    controller = make(robot)
+    controller.push_goal(goal(0.03), stamp_s=0.05)
+    outs = run(controller, 8)
+    assert [out.new_plan for out in outs].index(True) == 5
+
+
+def test_parameters_apply_from_the_next_hop_only(robot):
+    controller = make(robot)
+    controller.push_goals([goal(0.03), goal(0.06)])
+    first = controller.step(0.0)
+    slower = HopParams(T1=0.25, T2=0.35, T=0.6)
+    controller.set_params(slower)
+    outs = run(controller, 60, k0=1)
+    assert first.plan.params == HopParams()
+    second = next(out for out in outs if out.new_plan)
+    assert second.plan.params == slower
+    with pytest.raises(ConfigError):
+        controller.set_params({'T1': 0.2})
+
+
+def test_cancel_drops_the_queue_finishes_the_hop_in_flight_and_settles(robot):
+    controller = make(robot)
+    controller.push_goals([goal(0.03), goal(0.06), goal(0.09)])
+    controller.step(0.0)
+    controller.push_goal(goal(0.12), stamp_s=10.0)  # not taken in yet: dropped too
+    assert controller.cancel() == 3
+    outs = run(controller, 70, k0=1)
+    assert controller.hops_completed == 1 and controller.queue_length == 0
+    assert outs[-1].mode == 'idle' and not controller.busy
+    np.testing.assert_allclose(outs[-1].sample.com_position_in_world[:2], [0.03, 0.0],
+                               atol=2e-3)
+
+
+class FailingIk:
+    """A plain test double: the IK raises on every call."""
+
+    def solve(self, q_prev, sample, dt):
+        raise IkError('unreachable target (test double)')
+
+
+def test_step_never_raises_and_holds_the_last_safe_posture(robot):
+    controller = make(robot)
+    good = controller.step(0.0)
+    for bad_time in (float('nan'), -1.0):
+        out = controller.step(bad_time)
+        assert out.mode == 'fault' and 'tick time' in out.error
+        np.testing.assert_array_equal(out.q, good.q)
+    controller._ik = FailingIk()
+    out = controller.step(DT)
+    assert out.mode == 'fault' and 'unreachable target' in out.error
+    np.testing.assert_array_equal(out.q, good.q)
+    np.testing.assert_array_equal(out.v, 0.0)
+
+
+def test_a_com_estimate_below_the_ground_is_reported_and_the_hop_uses_the_reference(robot):
+    controller = make(robot)
+    controller.push_com_estimate(ComState(np.array([0.0, 0.0, -0.5])), stamp_s=0.0)
+    controller.push_goal(goal(0.03))
+    out = controller.step(0.0)
+    assert out.new_plan and out.planned_from == 'reference'
+    assert 'COM estimate unusable' in out.error
+
+
+def test_same_inputs_give_bit_identical_outputs(robot):
+    rng = np.random.default_rng(7)
+    goals = [goal(*rng.uniform([-0.05, -0.04], [0.08, 0.04])) for _ in range(2)]
+    estimate = ComState(np.array([0.002, 0.001, 0.26]), np.array([0.01, 0.0, 0.0]))
+    outputs = []
+    for _ in range(2):
+        controller = make(robot)
+        controller.push_goals(goals, stamp_s=0.02)
+        controller.push_com_estimate(estimate, stamp_s=0.01)
+        outputs.append([controller.step(k * DT) for k in range(60)])
+    for a, b in zip(*outputs):
+        assert a.q.tobytes() == b.q.tobytes() and a.v.tobytes() == b.v.tobytes()
+
+
+def test_random_feasible_sequences_keep_the_zmp_inside_the_support_polygon(robot):
+    rng = np.random.default_rng(42)
+    for _ in range(3):
+        controller = make(robot)
+        position = np.zeros(2)
+        goals = []
+        for _ in range(2):
+            position = position + rng.uniform([-0.06, -0.04], [0.08, 0.04])
+            goals.append(HopGoal(position.copy(), yaw=float(rng.uniform(-0.2, 0.2))))
+        controller.push_goals(goals)
+        outs = run(controller, 110)
+        assert sum(controller.rejection_counts.values()) == 0
+        margins = [out.zmp_margin_m for out in outs if not math.isnan(out.zmp_margin_m)]
+        assert margins and min(margins) > -1e-6
+        np.testing.assert_allclose(outs[-1].sample.com_position_in_world[:2], position,
+                                   atol=3e-3)
+
+
+def test_zmp_margin_is_the_signed_distance_to_the_nearest_edge():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    rng = np.random.default_rng(3)
+    for point in rng.uniform(-0.5, 1.5, size=(50, 2)):
+        inside = bool(np.all((point >= 0.0) & (point <= 1.0)))
+        margin = zmp_margin(point, square)
+        if inside:
+            assert margin == pytest.approx(min(point[0], point[1], 1 - point[0], 1 - point[1]))
+        else:
+            assert margin < 0.0
+    assert math.isnan(zmp_margin(None, square))
+    assert math.isnan(zmp_margin(np.zeros(2), np.zeros((0, 2))))
+
+
+def test_plan_polylines_sample_the_whole_hop(robot):
+    controller = make(robot)
+    controller.push_goal(goal(0.05))
+    plan = controller.step(0.0).plan
+    com, zmp = plan_polylines(plan, 20)
+    assert com.shape == (20, 3) and 0 < zmp.shape[0] < 20  # no ZMP in flight
+    np.testing.assert_allclose(com[0], standing_start().com.position_in_world, atol=1e-9)
+    with pytest.raises(ConfigError):
+        plan_polylines(plan, 1)
+
+
+def test_settings_are_validated():
+    for bad in ({'control_rate_hz': 0.0}, {'com_state_timeout_s': -1.0},
+                {'goal_queue_size': 0}, {'control_rate_hz': math.nan}):
+        with pytest.raises(ConfigError):
+            ControllerSettings(**bad)
