@@ -93,6 +93,10 @@ class HopParams:
         max_yaw_change: Largest change of foot yaw in one hop [rad], > 0.
         max_ground_change: Largest height difference between take-off and landing ground [m],
             >= 0.
+        end_tolerance: Constrained mode with landing correction: largest accepted distance
+            of the executed COM end position from the goal [m], > 0; beyond it the goal is
+            out of reach of a ZMP that stays inside the feet (``InfeasibleGoal``).
+        end_velocity_tolerance: The same for the end velocity [m/s], > 0.
     """
 
     T1: float = 0.2
@@ -115,12 +119,15 @@ class HopParams:
     max_hop_distance: float = 0.15
     max_yaw_change: float = 0.8
     max_ground_change: float = 0.05
+    end_tolerance: float = 0.002
+    end_velocity_tolerance: float = 0.05
 
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
         for name in ('T1', 'T2', 'T', 'z1', 'z2', 'zT', 'beta', 'lift_height', 'gravity',
                      'zmp_margin', 'fz_margin', 'fz_window', 'max_hop_distance',
-                     'max_yaw_change', 'max_ground_change'):
+                     'max_yaw_change', 'max_ground_change', 'end_tolerance',
+                     'end_velocity_tolerance'):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         q = as_vector('q', self.q, 4)
         object.__setattr__(self, 'q', tuple(float(v) for v in q))
@@ -165,6 +172,9 @@ class HopParams:
             raise ConfigError(
                 f'max_ground_change must be >= 0 m, got max_ground_change='
                 f'{self.max_ground_change}')
+        for name in ('end_tolerance', 'end_velocity_tolerance'):
+            if getattr(self, name) <= 0.0:
+                raise ConfigError(f'{name} must be > 0, got {name}={getattr(self, name)}')
         if self.vertical_mode not in VERTICAL_MODES:
             raise ConfigError(
                 f'vertical_mode must be one of {VERTICAL_MODES}, got {self.vertical_mode!r}')

@@ -22,18 +22,22 @@ def wrap_angle(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def sole_corners(pose: FootPose, feet: FootGeometry) -> np.ndarray:
-    """Return the 4 corners (x, y) of a sole rectangle in the world, CCW [m]."""
+def _corners(pose: FootPose, feet: FootGeometry) -> list[tuple[float, float]]:
     c, s = math.cos(pose.yaw), math.sin(pose.yaw)
     hl, hw = 0.5 * feet.length, 0.5 * feet.width
-    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-    rot = np.array([[c, -s], [s, c]])
-    return local @ rot.T + pose.position_in_world[:2]
+    x, y = float(pose.position_in_world[0]), float(pose.position_in_world[1])
+    return [(x + c * a - s * b, y + s * a + c * b)
+            for a, b in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))]
 
 
-def convex_hull(points: np.ndarray) -> np.ndarray:
+def sole_corners(pose: FootPose, feet: FootGeometry) -> np.ndarray:
+    """Return the 4 corners (x, y) of a sole rectangle in the world, CCW [m]."""
+    return np.array(_corners(pose, feet))
+
+
+def convex_hull(points) -> np.ndarray:
     """Return the convex hull of 2-D points, counter-clockwise, no repeated vertex."""
-    pts = sorted(set(map(tuple, np.round(np.asarray(points, dtype=float), 12))))
+    pts = sorted(set((round(float(p[0]), 12), round(float(p[1]), 12)) for p in points))
     if len(pts) <= 2:
         return np.array(pts, dtype=float).reshape(-1, 2)
 
@@ -55,7 +59,7 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 
 def support_polygon(left: FootPose, right: FootPose, feet: FootGeometry) -> np.ndarray:
     """Return the CCW convex hull (N, 2) of both sole rectangles [m]."""
-    return convex_hull(np.vstack([sole_corners(left, feet), sole_corners(right, feet)]))
+    return convex_hull(_corners(left, feet) + _corners(right, feet))
 
 
 def blend(tau: float) -> tuple[float, float, float]:

@@ -22,7 +22,9 @@ on [0, T1] the planned 2-D ZMP moves on the straight segment from (xZ0, yZ0) tow
 (xZ1, yZ1), and on [T2, T] from (xZ2, yZ2) towards (xZT, yZT). The fixed ends (xZ1, yZ1) and
 (xZ2, yZ2) are the support centres, inside the polygons, so "ZMP inside the shrunk support
 polygon throughout both support phases" is exactly "(xZ0, yZ0) inside the shrunk take-off
-polygon and (xZT, yZT) inside the shrunk landing polygon": linear inequalities. If the
+polygon and (xZT, yZT) inside the shrunk landing polygon": linear inequalities. (The landing
+ZMP only gets ``1 - exp(-beta wT (T - T2))`` of the way to xZT by T; the planner passes that
+exact, less conservative, version through ``halfplanes``.) If the
 closed-form optimum already satisfies them it is the constrained optimum and OSQP is skipped;
 otherwise a cached OSQP problem (fixed sparsity pattern, updated in place) is solved.
 """
@@ -181,11 +183,16 @@ def relax_closed_form(system: BcrSystem, chi: np.ndarray, dxi: np.ndarray,
 
 def polygon_halfplanes(polygon: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
     """Return (A, b) with ``A p <= b`` meaning p inside the CCW polygon shrunk by margin."""
-    p = np.asarray(polygon, dtype=float)
-    edges = np.roll(p, -1, axis=0) - p
-    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
-    normals /= np.linalg.norm(normals, axis=1)[:, None]
-    return normals, np.einsum('ij,ij->i', normals, p) - margin
+    pts = np.asarray(polygon, dtype=float).tolist()
+    normals = []
+    offsets = []
+    for k, (x, y) in enumerate(pts):
+        nx, ny = pts[(k + 1) % len(pts)]
+        ex, ey = nx - x, ny - y
+        length = math.hypot(ex, ey)
+        normals.append((ey / length, -ex / length))
+        offsets.append((ey * x - ex * y) / length - margin)
+    return np.array(normals), np.array(offsets)
 
 
 def polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
@@ -228,7 +235,7 @@ class _ConstrainedQp:
                                eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=20000)
         else:
             self._solver.update(Px=p_diag, q=q_lin, Ax=a_data, l=lower, u=upper)
-        result = self._solver.solve()
+        result = self._solver.solve(raise_error=False)
         status = str(result.info.status)
         if result.x is None or not status.startswith('solved'):
             return None
@@ -252,8 +259,9 @@ def _pad(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def relax_constrained(system: BcrSystem, chi_x: np.ndarray, chi_y: np.ndarray,
                       dxi_x: np.ndarray, dxi_y: np.ndarray,
                       q: tuple[float, float, float, float], polygon_takeoff: np.ndarray,
-                      polygon_landing: np.ndarray, margin: float,
-                      force_qp: bool = False) -> tuple[np.ndarray, np.ndarray, bool]:
+                      polygon_landing: np.ndarray, margin: float, force_qp: bool = False,
+                      closed_form: tuple[np.ndarray, np.ndarray] | None = None,
+                      halfplanes: tuple | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
     """Solve the relaxation QP for x and y with the ZMP inside the shrunk support polygons.
 
     Args:
@@ -267,6 +275,9 @@ def relax_constrained(system: BcrSystem, chi_x: np.ndarray, chi_y: np.ndarray,
         polygon_landing: CCW (N, 2) support polygon on [T2, T] [m].
         margin: Distance to keep inside [m].
         force_qp: Always call OSQP, even when the closed form is feasible (for tests).
+        closed_form: Precomputed closed-form (xi_x, xi_y), to save work.
+        halfplanes: ``((A1, b1), (A3, b3))``: constraints ``A1 [xZ0, yZ0] <= b1`` and
+            ``A3 [xZT, yZT] <= b3``; default: both points inside the shrunk polygons.
 
     Returns:
         (xi_x, xi_y, used_qp).
@@ -274,10 +285,15 @@ def relax_constrained(system: BcrSystem, chi_x: np.ndarray, chi_y: np.ndarray,
     Raises:
         InfeasibleGoal: The shrunk polygons are empty or OSQP finds no solution.
     """
-    xi_x = relax_closed_form(system, chi_x, dxi_x, q)
-    xi_y = relax_closed_form(system, chi_y, dxi_y, q)
-    a1, b1 = polygon_halfplanes(polygon_takeoff, margin)
-    a3, b3 = polygon_halfplanes(polygon_landing, margin)
+    if closed_form is None:
+        xi_x = relax_closed_form(system, chi_x, dxi_x, q)
+        xi_y = relax_closed_form(system, chi_y, dxi_y, q)
+    else:
+        xi_x, xi_y = closed_form
+    if halfplanes is None:
+        halfplanes = (polygon_halfplanes(polygon_takeoff, margin),
+                      polygon_halfplanes(polygon_landing, margin))
+    (a1, b1), (a3, b3) = halfplanes
     tol = 1e-12
     inside = (np.all(a1 @ np.array([xi_x[0], xi_y[0]]) <= b1 + tol)
               and np.all(a3 @ np.array([xi_x[1], xi_y[1]]) <= b3 + tol))
@@ -309,3 +325,98 @@ def relax_constrained(system: BcrSystem, chi_x: np.ndarray, chi_y: np.ndarray,
             f'(zmp_margin={margin}); the shrunk polygon may be empty or the start state '
             f'too fast', condition='zmp_margin', amount=margin)
     return x[:4], x[4:], True
+
+
+class _CorrectionQp:
+    """Cached OSQP problem of the constrained landing correction (4 variables, 16 rows)."""
+
+    def __init__(self) -> None:
+        from scipy import sparse
+
+        pattern = np.zeros((2 * MAX_POLYGON_EDGES, 4))
+        pattern[:MAX_POLYGON_EDGES, [0, 2]] = 1.0
+        pattern[MAX_POLYGON_EDGES:, [1, 3]] = 1.0
+        self._a_pattern = sparse.csc_matrix(pattern)
+        self._a_rows = self._a_pattern.indices.copy()
+        self._a_cols = np.repeat(np.arange(4), np.diff(self._a_pattern.indptr))
+        p_pattern = np.zeros((4, 4))
+        p_pattern[0:2, 0:2] = 1.0
+        p_pattern[2:4, 2:4] = 1.0
+        self._p_pattern = sparse.triu(sparse.csc_matrix(p_pattern), format='csc')
+        self._p_rows = self._p_pattern.indices.copy()
+        self._p_cols = np.repeat(np.arange(4), np.diff(self._p_pattern.indptr))
+        self._solver = None
+
+    def solve(self, p_dense: np.ndarray, q_lin: np.ndarray, a_dense: np.ndarray,
+              upper: np.ndarray) -> np.ndarray | None:
+        import osqp
+
+        a_data = a_dense[self._a_rows, self._a_cols]
+        p_data = p_dense[self._p_rows, self._p_cols]
+        lower = np.full(upper.shape, -np.inf)
+        if self._solver is None:
+            self._solver = osqp.OSQP()
+            a = self._a_pattern.copy()
+            a.data = a_data
+            p = self._p_pattern.copy()
+            p.data = p_data
+            self._solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False,
+                               eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=50000)
+        else:
+            self._solver.update(Px=p_data, q=q_lin, Ax=a_data, l=lower, u=upper)
+        result = self._solver.solve(raise_error=False)
+        if result.x is None or not str(result.info.status).startswith('solved'):
+            return None
+        if not np.all(np.isfinite(result.x)):
+            return None
+        return np.array(result.x)
+
+
+def correct_constrained(jac_end: np.ndarray, end_base: np.ndarray, target: np.ndarray,
+                        zmp_ref: np.ndarray, halfplanes: tuple,
+                        weights: tuple[float, float, float] = (1.0, 4e-4, 1e-6)) -> np.ndarray:
+    """Landing correction with the ZMP kept inside the shrunk support polygons (OSQP).
+
+    The re-integrated end state of each axis is affine in that axis' ZMP parameters:
+    ``end = end_base + jac_end @ [xZ0; xZT]`` (rows: position, velocity). Minimise
+    ``wp |pos error|^2 + wv |vel error|^2 + wr |zmp - zmp_ref|^2`` over both axes subject to
+    (xZ0, yZ0) inside the shrunk take-off polygon and (xZT, yZT) inside the landing one. With
+    the default weights (1, 4e-4, 1e-6) a 1 mm position error costs as much as a 50 mm/s
+    velocity error: the position has priority.
+
+    Args:
+        jac_end: d(end pos, end vel)/d(xZ0, xZT), shared by both axes (2x2).
+        end_base: End state at zero ZMP parameters, (2 [pos, vel], 2 [x, y]).
+        target: Desired end state, same layout.
+        zmp_ref: Reference [xZ0; xZT] (2, 2 [x, y]) for the regulariser.
+        halfplanes: ((A1, b1), (A3, b3)) of the shrunk polygons.
+        weights: (wp, wv, wr).
+
+    Returns:
+        [xZ0; xZT] (2, 2 [x, y]).
+
+    Raises:
+        InfeasibleGoal: OSQP finds no solution (empty shrunk polygon).
+    """
+    wp, wv, wr = weights
+    w = np.diag([wp, wv])
+    block = jac_end.T @ w @ jac_end + wr * np.eye(2)
+    p_dense = np.zeros((4, 4))
+    p_dense[0:2, 0:2] = block
+    p_dense[2:4, 2:4] = block
+    q_lin = np.concatenate([jac_end.T @ w @ (end_base[:, k] - target[:, k]) - wr * zmp_ref[:, k]
+                            for k in range(2)])
+    (a1, b1), (a3, b3) = halfplanes
+    a1, b1 = _pad(a1, b1)
+    a3, b3 = _pad(a3, b3)
+    a = np.zeros((2 * MAX_POLYGON_EDGES, 4))
+    a[:MAX_POLYGON_EDGES, 0] = a1[:, 0]
+    a[:MAX_POLYGON_EDGES, 2] = a1[:, 1]
+    a[MAX_POLYGON_EDGES:, 1] = a3[:, 0]
+    a[MAX_POLYGON_EDGES:, 3] = a3[:, 1]
+    qp = _QP_CACHE.setdefault('correction', _CorrectionQp())
+    x = qp.solve(p_dense, q_lin, a, np.concatenate([b1, b3]))
+    if x is None:
+        raise InfeasibleGoal('no landing correction keeps the ZMP inside the shrunk support '
+                             'polygons', condition='zmp_margin', amount=float('nan'))
+    return np.array([[x[0], x[2]], [x[1], x[3]]])

@@ -36,14 +36,12 @@ from bcr_hop_planner.config import StartState
 from bcr_hop_planner.exceptions import ConfigError, InfeasibleGoal
 from bcr_hop_planner.feet import support_polygon, swing_pose, wrap_angle, blend
 from bcr_hop_planner.horizontal import BcrSystem, bcr_system, polygon_halfplanes
-from bcr_hop_planner.horizontal import relax_closed_form, relax_constrained
-from bcr_hop_planner.rkg import support_phase_maps
+from bcr_hop_planner.horizontal import correct_constrained, relax_constrained
+from bcr_hop_planner.rkg import gill_prefix_maps
 from bcr_hop_planner.sample import PlanSample, sole_transform
-from bcr_hop_planner.vertical import VerticalProfile, plan_vertical, poly_eval
+from bcr_hop_planner.vertical import _poly_grid, plan_vertical, VerticalProfile
 
 _EMPTY_POLYGON = np.zeros((0, 2))
-_MAX_CORRECTION_ITERATIONS = 6
-_CORRECTION_TOL = 1e-9  # [m], [m/s]
 
 
 @dataclass(frozen=True)
@@ -94,6 +92,12 @@ class PlanReport:
     wT: float
     used_qp: bool
     correction_iterations: int
+
+
+def _zmp_inside(xi: np.ndarray, halfplanes: tuple, tol: float = 1e-12) -> bool:
+    """Whether (xZ0, yZ0) and (xZT, yZT) of xi (4, 2) satisfy the shrunk polygons."""
+    (a1, b1), (a3, b3) = halfplanes
+    return bool(np.all(a1 @ xi[0] <= b1 + tol) and np.all(a3 @ xi[1] <= b3 + tol))
 
 
 def _pair(v) -> tuple[float, float]:
@@ -167,7 +171,8 @@ class HopPlan:
 
     def __init__(self, params: HopParams, start: StartState, goal: HopGoal, feet: FootGeometry,
                  vertical: VerticalProfile, system: BcrSystem, zmp: dict, grids: dict,
-                 report: PlanReport, polygons: tuple[np.ndarray, np.ndarray]) -> None:
+                 report: PlanReport, polygons: tuple[np.ndarray, np.ndarray],
+                 landing: tuple[FootPose, FootPose]) -> None:
         """Store a finished plan (built by :func:`plan_hop`; not meant to be called directly)."""
         self.params = params
         self.start = start
@@ -180,7 +185,7 @@ class HopPlan:
         self._grids = grids
         self.report = report
         self._polygon_takeoff, self._polygon_landing = polygons
-        self.end_feet = goal.foot_poses(feet)
+        self.end_feet = landing
         self._start_yaw = _mean_yaw(start.left_foot.yaw, start.right_foot.yaw)
         self._yaw_change = wrap_angle(goal.yaw - self._start_yaw)
         self._transforms_start = (
@@ -323,16 +328,16 @@ class HopPlan:
         return out
 
 
-def _omegas(vertical: VerticalProfile, params: HopParams, z0: float,
-            grids: tuple) -> tuple[float, float]:
+def _omegas(params: HopParams, z0: float, ground0: float, h: tuple[float, float],
+            w2_half: tuple[np.ndarray, np.ndarray]) -> tuple[float, float]:
+    """Omega of each support phase for the constant-omega BCR (see the module docstring)."""
     g = params.gravity
     if params.vertical_mode == 'paper':
-        w0 = math.sqrt(g / (z0 - vertical.ground_takeoff))
-        wT = math.sqrt(g / (vertical.ground_landing + params.zT - vertical.ground_landing))
-        return w0, wT
+        return math.sqrt(g / (z0 - ground0)), math.sqrt(g / params.zT)
     out = []
-    for t, w2 in grids:
-        mean = float(np.trapezoid(w2, t) / (t[-1] - t[0]))
+    for step, w2 in zip(h, w2_half):
+        # trapezoid on the half-step grid
+        mean = float(np.sum(w2[1:-1]) + 0.5 * (w2[0] + w2[-1])) / (w2.size - 1)
         if not mean > 0.0:
             raise InfeasibleGoal(f'mean w^2 over a support phase is {mean} <= 0',
                                  condition='omega', amount=-mean)
@@ -340,15 +345,10 @@ def _omegas(vertical: VerticalProfile, params: HopParams, z0: float,
     return out[0], out[1]
 
 
-def _w2_function(vertical: VerticalProfile, coeffs: tuple, t0: float, ground: float, g: float):
-    c = np.array(coeffs)
-    c2 = np.polynomial.polynomial.polyder(c, 2)
-
-    def w2(t: np.ndarray) -> np.ndarray:
-        s = t - t0
-        return (np.polynomial.polynomial.polyval(s, c2) + g) / (
-            np.polynomial.polynomial.polyval(s, c) - ground)
-    return w2
+def _w2_half(coeffs: tuple, h: float, n: int, ground: float, g: float) -> np.ndarray:
+    """w^2 = (z'' + g) / (z - ground) at the 2n + 1 half-step times of one support phase."""
+    s = np.arange(2 * n + 1) * (0.5 * h)
+    return (_poly_grid(coeffs, s, 2) + g) / (_poly_grid(coeffs, s, 0) - ground)
 
 
 def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
@@ -384,12 +384,11 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
     vertical = plan_vertical(float(x0[2]), float(v0[2]), float(com.acceleration_in_world[2]),
                              params, ground0, ground1)
     n = params.rkg_steps_per_phase
-    t_take = np.linspace(0.0, params.T1, n + 1)
-    t_land = np.linspace(params.T2, params.T, n + 1)
-    w2_take = _w2_function(vertical, vertical.coeffs_takeoff, 0.0, ground0, g)
-    w2_land = _w2_function(vertical, vertical.coeffs_landing, params.T2, ground1, g)
-    w0, wT = _omegas(vertical, params, float(x0[2]),
-                     ((t_take, w2_take(t_take)), (t_land, w2_land(t_land))))
+    h1 = params.T1 / n
+    h3 = (params.T - params.T2) / n
+    w2_take = _w2_half(vertical.coeffs_takeoff, h1, n, ground0, g)
+    w2_land = _w2_half(vertical.coeffs_landing, h3, n, ground1, g)
+    w0, wT = _omegas(params, float(x0[2]), ground0, (h1, h3), (w2_take, w2_land))
     system = bcr_system(w0, wT, params.beta, params.T1, params.T2, params.T)
 
     landing = goal.foot_poses(feet)
@@ -399,123 +398,136 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
     zmp2 = 0.5 * (landing[0].position_in_world[:2] + landing[1].position_in_world[:2])
     desired = goal.landing_midpoint_in_world + goal.com_end_offset
     desired_v = goal.com_end_velocity
-    chis = [system.chi(float(x0[k]), float(v0[k]), float(zmp1[k]), float(zmp2[k]))
-            for k in range(2)]
-    dxis = [np.array([zmp1[k], zmp2[k], desired[k], desired_v[k] / wT]) for k in range(2)]
+    # columns are the x and y axes from here on
+    chi = np.array([x0[:2], v0[:2] / w0, zmp1, zmp2])  # (4, 2)
+    dxi = np.array([zmp1, zmp2, desired, desired_v / wT])  # (4, 2)
 
-    def relax(shift: list) -> tuple[list, bool]:
-        d = [dxis[k] + np.array([0.0, 0.0, shift[k][0], shift[k][1]]) for k in range(2)]
+    # closed form (eq. 20) as an affine map: xi = K dxi + L chi (shared by x and y)
+    d_mat = np.hstack([np.eye(2), -system.D2])
+    qd = np.asarray(params.q)[:, None] * d_mat.T
+    gain = qd @ np.linalg.inv(d_mat @ qd)
+    k_mat = np.eye(4) - gain @ d_mat
+    l_chi = gain @ (system.D1 @ chi)
+    # ZMP inside the shrunk polygons throughout both support phases, as linear inequalities:
+    # on [0, T1] the ZMP runs from xZ0 (at t = 0) towards the centre xZ1, so "xZ0 inside"; on
+    # [T2, T] it runs from the centre xZ2 to zmp(T) = (1 - E2) xZT + E2 xZ2 (E2 =
+    # exp(-beta wT (T - T2))), so "zmp(T) inside": A ((1 - E2) xZT + E2 xZ2) <= b.
+    a1, b1 = polygon_halfplanes(poly_take, params.zmp_margin)
+    a3, b3 = polygon_halfplanes(poly_land, params.zmp_margin)
+    e2 = math.exp(-params.beta * wT * (params.T - params.T2))
+    halfplanes = ((a1, b1), ((1.0 - e2) * a3, b3 - e2 * (a3 @ zmp2)))
+
+    def relax(shift: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Relaxed xi (4, 2) for the desired values shifted by ``shift`` (2, 2) in xT, vT/wT."""
+        d = dxi.copy()
+        d[2:] += shift
+        closed = k_mat @ d + l_chi
         if params.zmp_mode == 'closed_form':
-            return [relax_closed_form(system, chis[k], d[k], params.q) for k in range(2)], False
-        xi_x, xi_y, used = relax_constrained(system, chis[0], chis[1], d[0], d[1], params.q,
-                                             poly_take, poly_land, params.zmp_margin,
-                                             force_qp=force_qp)
-        return [xi_x, xi_y], used
+            return closed, False
+        xi_x, xi_y, used = relax_constrained(
+            system, chi[:, 0], chi[:, 1], d[:, 0], d[:, 1], params.q, poly_take, poly_land,
+            params.zmp_margin, force_qp=force_qp, closed_form=(closed[:, 0], closed[:, 1]),
+            halfplanes=halfplanes)
+        return np.column_stack([xi_x, xi_y]), used
 
-    zero = [np.zeros(2), np.zeros(2)]
-    xis, used_qp = relax(zero)
-    etas = [system.M @ np.concatenate([chis[k], xis[k][2:]]) for k in range(2)]
+    xi, used_qp = relax(np.zeros((2, 2)))
+    eta = system.M @ np.vstack([chi, xi[2:]])  # (8, 2) uncorrected BCR plan
 
     # RKG maps (shared by x and y)
-    e_take = lambda t: np.exp(-params.beta * w0 * t)  # noqa: E731
-    e_land = lambda t: np.exp(-params.beta * wT * (t - params.T2))  # noqa: E731
-    p_take = support_phase_maps(t_take, w2_take, e_take)
-    p_land = support_phase_maps(t_land, w2_land, e_land)
+    e_take = np.exp((-params.beta * w0 * 0.5 * h1) * np.arange(2 * n + 1))
+    e_land = np.exp((-params.beta * wT * 0.5 * h3) * np.arange(2 * n + 1))
+    p_take, p_land = gill_prefix_maps(np.array([h1, h3]), np.stack([w2_take, w2_land]),
+                                      np.stack([e_take, e_land]))
     tf = params.T2 - params.T1
     flight = np.array([[1.0, tf], [0.0, 1.0]])
     pe1 = p_take[-1, :2]
     pe3 = p_land[-1, :2]
-
-    def end_state(k: int, xz0: float, xzt: float) -> np.ndarray:
-        y1 = pe1 @ np.array([x0[k], v0[k], zmp1[k], xz0])
-        y2 = flight @ y1
-        return pe3 @ np.array([y2[0], y2[1], xzt, zmp2[k]])
-
-    # d(end)/d(xZ0, xZT)
+    # end state (pos, vel) x (x, y) is affine in (xZ0, xZT): end = base + J [xZ0; xZT]
+    y1_base = pe1[:, :3] @ np.array([x0[:2], v0[:2], zmp1])
+    end_base = pe3[:, :2] @ (flight @ y1_base) + np.outer(pe3[:, 3], zmp2)
     jac_end = np.column_stack([pe3[:, :2] @ flight @ pe1[:, 3], pe3[:, 2]])
-    # d(xZ0, xZT)/d(shift of desired xT, vT/wT) for the closed form
-    d = np.hstack([np.eye(2), -system.D2])
-    qd = np.asarray(params.q)[:, None] * d.T
-    k_mat = np.eye(4) - qd @ np.linalg.solve(d @ qd, d)
-    jac = jac_end @ k_mat[:2, 2:4]
-    target = [np.array([desired[k], desired_v[k]]) for k in range(2)]
-    ends_rkg = [end_state(k, xis[k][0], xis[k][1]) for k in range(2)]
-    xis_exec = xis
+
+    def end_state(xi_: np.ndarray) -> np.ndarray:
+        return end_base + jac_end @ xi_[:2]
+
+    target = np.array([desired, desired_v])
+    ends_rkg = end_state(xi)
+    xi_exec = xi
     ends = ends_rkg
     iterations = 0
     if params.landing_correction:
-        shift = [np.zeros(2), np.zeros(2)]
+        # closed form: shift the desired (xT, vT/wT) fed to eq. 20 so that the re-integrated
+        # end state hits the target; exact in one linear solve (everything is affine)
+        jac = jac_end @ k_mat[:2, 2:4]
         try:
-            jac_inv = np.linalg.inv(jac)
+            shift = np.linalg.solve(jac, target - ends)
         except np.linalg.LinAlgError:
-            jac_inv = np.linalg.pinv(jac)
-        for iterations in range(1, _MAX_CORRECTION_ITERATIONS + 1):
-            errors = [target[k] - ends[k] for k in range(2)]
-            if max(float(np.max(np.abs(e))) for e in errors) < _CORRECTION_TOL:
-                iterations -= 1
-                break
-            shift = [shift[k] + jac_inv @ errors[k] for k in range(2)]
-            xis_exec, used = relax(shift)
-            used_qp = used_qp or used
-            ends = [end_state(k, xis_exec[k][0], xis_exec[k][1]) for k in range(2)]
-            if params.zmp_mode == 'closed_form':
-                break
+            shift = np.linalg.lstsq(jac, target - ends, rcond=None)[0]
+        d = dxi.copy()
+        d[2:] += shift
+        xi_exec = k_mat @ d + l_chi
+        iterations = 1
+        if params.zmp_mode == 'constrained' and not _zmp_inside(xi_exec, halfplanes):
+            # the exact correction leaves the polygon: position-first QP on the ZMP parameters
+            zmp_params = correct_constrained(jac_end, end_base, target, xi[:2], halfplanes)
+            xi_exec = np.vstack([zmp_params, xi_exec[2:]])
+            used_qp = True
+            iterations = 2
+        ends = end_state(xi_exec)
 
     # executed trajectory on the grids
-    y0 = np.array([[x0[0], x0[1]], [v0[0], v0[1]], [zmp1[0], zmp1[1]],
-                   [xis_exec[0][0], xis_exec[1][0]]])
+    y0 = np.array([x0[:2], v0[:2], zmp1, xi_exec[0]])
     traj1 = p_take[:, :2] @ y0  # (n+1, 2 [pos, vel], 2 [x, y])
     lift = traj1[-1]
     land0 = flight @ lift
-    y3 = np.array([land0[0], land0[1], [xis_exec[0][1], xis_exec[1][1]], [zmp2[0], zmp2[1]]])
+    y3 = np.array([land0[0], land0[1], xi_exec[1], zmp2])
     traj3 = p_land[:, :2] @ y3
-    h1 = params.T1 / n
-    h3 = (params.T - params.T2) / n
     grids = {
         'takeoff': (h1, n, traj1.reshape(n + 1, 4).tolist()),
         'landing': (h3, n, traj3.reshape(n + 1, 4).tolist()),
         'liftoff': (float(lift[0, 0]), float(lift[0, 1]), float(lift[1, 0]), float(lift[1, 1])),
     }
-    zmp = {'x0': (float(xis_exec[0][0]), float(xis_exec[1][0])),
-           'x1': (float(zmp1[0]), float(zmp1[1])),
-           'x2': (float(zmp2[0]), float(zmp2[1])),
-           'xT': (float(xis_exec[0][1]), float(xis_exec[1][1]))}
+    zmp = {'x0': _pair(xi_exec[0]), 'x1': _pair(zmp1), 'x2': _pair(zmp2),
+           'xT': _pair(xi_exec[1])}
 
-    # ZMP margin on the grids
+    # ZMP margin on the half-step grids (the ZMP moves monotonically on a segment)
     margins = []
-    for poly, t_grid, start_key, end_key, w, t0 in (
-            (poly_take, t_take, 'x0', 'x1', w0, 0.0), (poly_land, t_land, 'x2', 'xT', wT,
-                                                       params.T2)):
-        a, b = polygon_halfplanes(poly, 0.0)
-        e = np.exp(-params.beta * w * (t_grid - t0))[:, None]
-        zs = np.array(zmp[start_key])
-        ze = np.array(zmp[end_key])
-        if start_key == 'x0':
-            pts = ze - (ze - zs) * e
-        else:
-            pts = ze - (ze - zs) * e
-        margins.append(float(np.min(b[None, :] - pts @ a.T)))
-    end_pos = np.array([traj3[-1, 0, 0], traj3[-1, 0, 1]])
-    end_vel = np.array([traj3[-1, 1, 0], traj3[-1, 1, 1]])
+    for (a, b), e_half, zs, ze in (((a1, b1), e_take, xi_exec[0], zmp1),
+                                   ((a3, b3), e_land, zmp2, xi_exec[1])):
+        pts = ze - (ze - zs) * e_half[:, None]
+        margins.append(float(np.min(b[None, :] - pts @ a.T)) + params.zmp_margin)
+    end_pos = traj3[-1, 0]
+    end_vel = traj3[-1, 1]
     report = PlanReport(
-        xZ0=_pair([xis[0][0], xis[1][0]]), xZT=_pair([xis[0][1], xis[1][1]]),
-        xT=_pair([xis[0][2], xis[1][2]]), vT=_pair([xis[0][3] * wT, xis[1][3] * wT]),
-        x1=_pair([etas[0][3], etas[1][3]]), v1=_pair([etas[0][4], etas[1][4]]),
+        xZ0=_pair(xi[0]), xZT=_pair(xi[1]), xT=_pair(xi[2]), vT=_pair(xi[3] * wT),
+        x1=_pair(eta[3]), v1=_pair(eta[4]),
         xZ0_executed=zmp['x0'], xZT_executed=zmp['xT'], desired_end=_pair(desired),
-        end_error_plan=_pair([xis[0][2] - desired[0], xis[1][2] - desired[1]]),
-        end_error_rkg=_pair([ends_rkg[0][0] - desired[0], ends_rkg[1][0] - desired[1]]),
+        end_error_plan=_pair(xi[2] - desired),
+        end_error_rkg=_pair(ends_rkg[0] - desired),
         end_error_corrected=_pair(end_pos - desired),
-        end_velocity_error_rkg=_pair([ends_rkg[0][1] - desired_v[0],
-                                      ends_rkg[1][1] - desired_v[1]]),
+        end_velocity_error_rkg=_pair(ends_rkg[1] - desired_v),
         end_velocity_error_corrected=_pair(end_vel - desired_v),
         min_fz_margin=vertical.min_fz_margin, min_zmp_margin=min(margins), w0=w0, wT=wT,
         used_qp=bool(used_qp), correction_iterations=int(iterations))
-    values = [v for f in report.__dataclass_fields__ for v in np.ravel(getattr(report, f))]
-    if not np.all(np.isfinite(np.array(values, dtype=float))):
+    if params.zmp_mode == 'constrained' and params.landing_correction:
+        miss = float(np.hypot(*report.end_error_corrected))
+        miss_v = float(np.hypot(*report.end_velocity_error_corrected))
+        if miss > params.end_tolerance or miss_v > params.end_velocity_tolerance:
+            raise InfeasibleGoal(
+                f'goal out of reach: with the ZMP {params.zmp_margin} m inside the feet the COM '
+                f'ends {miss:.4f} m from the goal (end_tolerance={params.end_tolerance} m) '
+                f'with a velocity error of {miss_v:.3f} m/s (end_velocity_tolerance='
+                f'{params.end_velocity_tolerance} m/s); hop less far, or lengthen T - T2',
+                condition='end_tolerance' if miss > params.end_tolerance
+                else 'end_velocity_tolerance',
+                amount=miss - params.end_tolerance if miss > params.end_tolerance
+                else miss_v - params.end_velocity_tolerance)
+    if not (np.all(np.isfinite(traj1)) and np.all(np.isfinite(traj3))
+            and np.all(np.isfinite(xi)) and math.isfinite(report.min_zmp_margin)):
         raise InfeasibleGoal(f'the plan is not finite: {report}', condition='finite',
                              amount=float('nan'))
     return HopPlan(params, start, goal, feet, vertical, system, zmp, grids, report,
-                   (poly_take, poly_land))
+                   (poly_take, poly_land), landing)
 
 
 def plan_sequence(start: StartState, goals: Sequence[HopGoal],
@@ -568,5 +580,3 @@ def standing_sample(start: StartState, t: float = 0.0,
         sole_transform(right.position_in_world, right.yaw), True, True,
         _mean_yaw(left.yaw, right.yaw), 1.0, 0.0, support_polygon(left, right, feet))
 
-
-_ = poly_eval

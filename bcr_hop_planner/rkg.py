@@ -62,12 +62,12 @@ def rkg_integrate(f: Callable[[float, np.ndarray], np.ndarray], t_grid: np.ndarr
 
 
 def _system_matrices(w2: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """A(t) of the augmented state (x, v, p, r) for arrays of w^2 and e, shape (n, 4, 4)."""
-    a = np.zeros((w2.size, 4, 4))
-    a[:, 0, 1] = 1.0
-    a[:, 1, 0] = w2
-    a[:, 1, 2] = -w2 * (1.0 - e)
-    a[:, 1, 3] = -w2 * e
+    """A(t) of the augmented state (x, v, p, r) for arrays of w^2 and e, shape (..., 4, 4)."""
+    a = np.zeros(w2.shape + (4, 4))
+    a[..., 0, 1] = 1.0
+    a[..., 1, 0] = w2
+    a[..., 1, 2] = -w2 * (1.0 - e)
+    a[..., 1, 3] = -w2 * e
     return a
 
 
@@ -84,24 +84,47 @@ def support_phase_maps(t_grid: np.ndarray, w2: Callable[[np.ndarray], np.ndarray
         e: Vectorised ZMP blending function e(t) [-].
     """
     t = np.asarray(t_grid, dtype=float)
-    h = np.diff(t)[:, None, None]
-    tm = t[:-1] + 0.5 * np.diff(t)
-    a1 = _system_matrices(w2(t[:-1]), e(t[:-1])) * h
-    a2 = _system_matrices(w2(tm), e(tm)) * h
-    a4 = _system_matrices(w2(t[1:]), e(t[1:])) * h
+    h = np.diff(t)
+    tm = t[:-1] + 0.5 * h
+    half = np.empty(2 * t.size - 1)
+    half[0::2] = t
+    half[1::2] = tm
+    return gill_prefix_maps(h, w2(half), e(half))
+
+
+def gill_prefix_maps(h, w2_half: np.ndarray, e_half: np.ndarray) -> np.ndarray:
+    """Return the prefix products P_n of the Gill step matrices from half-step samples.
+
+    Several independent phases can be processed in one call (leading batch dimensions).
+
+    Args:
+        h: Step size [s]: a scalar, or one per batch entry (shape of the batch dims).
+        w2_half: w^2 at t_0, t_0 + h/2, t_1, ..., t_N, shape (..., 2N + 1) [1/s^2].
+        e_half: e(t) at the same times [-].
+
+    Returns:
+        Array (..., N + 1, 4, 4) with ``P_0 = I``.
+    """
+    w2_half = np.asarray(w2_half, dtype=float)
+    batch = w2_half.shape[:-1]
+    hh = np.asarray(h, dtype=float).reshape(batch + (1, 1, 1))
+    mats = _system_matrices(w2_half, np.asarray(e_half, dtype=float))
+    a1 = mats[..., 0:-1:2, :, :] * hh
+    a2 = mats[..., 1::2, :, :] * hh
+    a4 = mats[..., 2::2, :, :] * hh
     eye = np.eye(4)
     k1 = a1
     k2 = a2 @ (eye + 0.5 * k1)
     k3 = a2 @ (eye + A31 * k1 + A32 * k2)
     k4 = a4 @ (eye + A42 * k2 + A43 * k3)
     steps = eye + k1 / 6.0 + B2 * k2 + B3 * k3 + k4 / 6.0
-    # inclusive prefix scan: steps[k] <- S_k ... S_0 (Hillis-Steele)
+    # inclusive prefix scan: steps[k] <- S_k ... S_0 (Hillis-Steele, log2(N) batched products)
     offset = 1
-    n = steps.shape[0]
+    n = steps.shape[-3]
     while offset < n:
-        steps[offset:] = steps[offset:] @ steps[:-offset]
+        steps[..., offset:, :, :] = steps[..., offset:, :, :] @ steps[..., :-offset, :, :]
         offset *= 2
-    out = np.empty((n + 1, 4, 4))
-    out[0] = eye
-    out[1:] = steps
+    out = np.empty(batch + (n + 1, 4, 4))
+    out[..., 0, :, :] = eye
+    out[..., 1:, :, :] = steps
     return out

@@ -23,6 +23,7 @@ start acceleration a little below the margin is accepted (a negative ``u(0)`` is
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -31,7 +32,7 @@ from bcr_hop_planner.config import HopParams
 from bcr_hop_planner.exceptions import InfeasibleGoal
 
 _N_CHECK = 200  # grid points per support phase for the bound check
-_BUMP_DEGREE = 3
+_BUMP_DEGREE = 4
 
 
 def quintic_hermite(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float,
@@ -79,8 +80,15 @@ def poly_eval(coeffs: tuple[float, ...], s: float) -> tuple[float, float, float]
 
 
 def _poly_grid(coeffs: np.ndarray, s: np.ndarray, deriv: int) -> np.ndarray:
-    c = np.polynomial.polynomial.polyder(coeffs, deriv) if deriv else coeffs
-    return np.polynomial.polynomial.polyval(s, c)
+    """Evaluate the deriv-th derivative of an ascending-power polynomial on an array (Horner)."""
+    c = [float(v) for v in coeffs]
+    for _ in range(deriv):
+        c = [k * c[k] for k in range(1, len(c))]
+    out = np.full(np.shape(s), c[-1] if c else 0.0)
+    for v in reversed(c[:-1]):
+        out *= s
+        out += v
+    return out
 
 
 @dataclass(frozen=True)
@@ -206,77 +214,117 @@ def plan_vertical(z0: float, vz0: float, az0: float, params: HopParams,
         if u0 < 0.0:
             raise InfeasibleGoal(
                 f'the measured start acceleration az0={az0} m/s^2 is below -g={-g}: the feet '
-                f'would already pull (z\'\' + g = {u0})', condition='start_acceleration',
+                f"would already pull (z'' + g = {u0})", condition='start_acceleration',
                 amount=-u0)
         c1 = quintic_hermite(z0, vz0, az0, z1, vz1, -g, h1)
         c3 = quintic_hermite(z2, vz2, -g, zT, vzT, 0.0, h3)
-        c1 = _enforce_bound(c1, 0.0, h1, params, u0)
-        c3 = _enforce_bound(c3, T2, h3, params, u0)
-    profile = VerticalProfile(T1, T2, T, g, tuple(float(c) for c in c1),
-                              tuple(float(c) for c in c3), z1, z2, vz1, ground_takeoff,
-                              ground_landing, 0.0, params.vertical_mode)
-    _, z, a, height = profile.support_grid(_N_CHECK)
-    if np.min(height) <= 0.0:
+        c1, u1 = _enforce_bound(c1, 0.0, h1, params, u0)
+        c3, u3 = _enforce_bound(c3, T2, h3, params, u0)
+    grid1 = np.arange(_N_CHECK + 1) * (h1 / _N_CHECK)
+    grid3 = np.arange(_N_CHECK + 1) * (h3 / _N_CHECK)
+    if params.vertical_mode == 'paper':
+        u1 = _poly_grid(c1, grid1, 2) + g
+        u3 = _poly_grid(c3, grid3, 2) + g
+    min_height = min(float(np.min(_poly_grid(c1, grid1, 0))) - ground_takeoff,
+                     float(np.min(_poly_grid(c3, grid3, 0))) - ground_landing)
+    if min_height <= 0.0:
         raise InfeasibleGoal(
             f'the vertical profile takes the COM to or below the ground (min height '
-            f'{float(np.min(height))} m)', condition='com_height', amount=-float(np.min(height)))
-    object.__setattr__(profile, 'min_fz_margin', float(np.min(a + g)))
-    return profile
+            f'{min_height} m above the ground under the support)', condition='com_height',
+            amount=-min_height)
+    min_fz = min(float(np.min(u1)), float(np.min(u3)))
+    if abs(min_fz) < 1e-9:  # exactly 0 at lift-off/landing, up to round-off
+        min_fz = 0.0
+    return VerticalProfile(T1, T2, T, g, tuple(float(c) for c in c1),
+                           tuple(float(c) for c in c3), z1, z2, vz1, ground_takeoff,
+                           ground_landing, min_fz, params.vertical_mode)
+
+
+@functools.lru_cache(maxsize=64)
+def _bump_basis(h: float, n: int, degree: int) -> tuple[tuple[np.ndarray, ...], np.ndarray,
+                                                        np.ndarray]:
+    """Bump polynomials b_j(s) = s^3 (h - s)^3 (s/h)^j / h^6, their z'' on the grid, pinv."""
+    s = np.arange(n + 1) * (h / n)
+    base = np.polynomial.polynomial.polypow([h, -1.0], 3)
+    base = np.polynomial.polynomial.polymul([0.0, 0.0, 0.0, 1.0], base)
+    basis = tuple(np.polynomial.polynomial.polymul(base, [0.0] * j + [1.0 / h ** (6 + j)])
+                  for j in range(degree))
+    phi = np.stack([_poly_grid(b, s, 2) for b in basis], axis=1)
+    phi.setflags(write=False)
+    pinv = np.linalg.pinv(phi)
+    pinv.setflags(write=False)
+    return basis, phi, pinv
 
 
 def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: HopParams,
-                   u0: float) -> tuple[float, ...]:
-    """Return coeffs, plus a boundary-preserving bump if needed, meeting the force bound."""
+                   u0: float) -> tuple[tuple[float, ...], np.ndarray]:
+    """Return (coeffs, u on the check grid) of the flattest profile meeting the force bound.
+
+    ``coeffs`` is the quintic meeting the six boundary values; the bumps (which leave them
+    untouched) are chosen to make u = z'' + g as constant as possible (least squares on the
+    grid), which keeps w^2(t) close to the constant omega of the BCR closed form; if that
+    violates the bound, a QP (OSQP) with the same objective and the bound as constraints.
+
+    Raises:
+        InfeasibleGoal: No profile of this family meets the force bound.
+    """
     g = params.gravity
-    s = np.linspace(0.0, h, _N_CHECK + 1)
+    s = np.arange(_N_CHECK + 1) * (h / _N_CHECK)
     bound = force_lower_bound(s + t_start, params, u0)
     c = np.array(coeffs)
-    u = _poly_grid(c, s, 2) + g
+    u_q = _poly_grid(c, s, 2) + g
+    basis, phi, pinv = _bump_basis(h, _N_CHECK, _BUMP_DEGREE)
+    dev = u_q - float(np.mean(u_q))
+    d = -(pinv @ dev)
+    u = u_q + phi @ d
     tol = 1e-9
-    if np.all(u >= bound - tol):
-        return coeffs
-    # bump basis b_j(s) = s^3 (h - s)^3 s^j: zero value, slope and curvature at both ends
-    base = np.polynomial.polynomial.polypow([h, -1.0], 3)
-    base = np.polynomial.polynomial.polymul([0.0, 0.0, 0.0, 1.0], base)
-    basis = [np.polynomial.polynomial.polymul(base, [0.0] * j + [1.0 / h ** (6 + j)])
-             for j in range(_BUMP_DEGREE)]
-    phi = np.stack([_poly_grid(b, s, 2) for b in basis], axis=1)
-    d = _bump_qp(phi, bound - u)
-    if d is not None:
+    if not np.all(u >= bound - tol):
+        # a small safety on the sampled bound, vanishing where the bound does (at T1/T2)
+        safety = 1e-3 * np.clip(bound / max(params.fz_margin, 1e-9), 0.0, 1.0)
+        rhs = bound - u_q + safety
+        # end points: the bump cannot change u there and the boundary values hold exactly
+        free = np.max(np.abs(phi), axis=1) > 1e-9
+        d = _bump_qp(phi[free], rhs[free], phi.T @ phi, phi.T @ dev)
+        u = u_q + phi @ d if d is not None else u_q
+    if d is not None and np.all(u >= bound - 1e-6):
         new = c.copy()
-        new = np.polynomial.polynomial.polyadd(new, sum(dj * b for dj, b in zip(d, basis)))
-        u_new = _poly_grid(new, s, 2) + g
-        if np.all(u_new >= bound - 1e-6):
-            return tuple(float(v) for v in new)
-        violation = float(np.max(bound - u_new))
-    else:
-        violation = float(np.max(bound - u))
+        for dj, b in zip(d, basis):
+            new = np.polynomial.polynomial.polyadd(new, dj * b)
+        return tuple(float(v) for v in new), u
+    violation = float(np.max(bound - u))
     phase = 'take-off' if t_start == 0.0 else 'landing'
     raise InfeasibleGoal(
-        f'no vertical profile keeps z\'\' + g >= the force bound in the {phase} support phase '
+        f"no vertical profile keeps z'' + g >= the force bound in the {phase} support phase "
         f'(fz_margin={params.fz_margin} m/s^2, fz_window={params.fz_window}): violated by '
         f'{violation:.4g} m/s^2; lower the hop height/flight time or fz_margin',
         condition='fz_margin', amount=violation)
 
 
-def _bump_qp(phi: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
-    """Minimum-norm d with phi d >= rhs (OSQP), or None if infeasible."""
+def _bump_qp(phi: np.ndarray, rhs: np.ndarray, p_mat: np.ndarray,
+             q_vec: np.ndarray) -> np.ndarray | None:
+    """Minimise 1/2 d^T P d + q^T d subject to phi d >= rhs (OSQP), or None if infeasible."""
     import osqp
     from scipy import sparse
 
-    n = phi.shape[1]
-    scale = max(1.0, float(np.max(np.abs(phi))))
-    solver = osqp.OSQP()
-    solver.setup(P=sparse.csc_matrix(np.eye(n)), q=np.zeros(n),
-                 A=sparse.csc_matrix(phi / scale), l=(rhs + 1e-4) / scale,
-                 u=np.full(rhs.shape, np.inf), verbose=False, eps_abs=1e-9, eps_rel=1e-9,
-                 polishing=True, max_iter=20000)
-    result = solver.solve()
-    if result.info.status not in ('solved', 'solved inaccurate'):
-        return None
-    if result.x is None or not np.all(np.isfinite(result.x)):
-        return None
-    return np.asarray(result.x)
+    col = np.linalg.norm(phi, axis=0)
+    scale = np.outer(col, col)
+    p_n = p_mat / scale
+    p_n = p_n / np.max(np.abs(p_n))
+    q_n = (q_vec / col) / np.max(np.abs(p_mat / scale))
+    phi_n = phi / col
+    for rho in (0.1, 1.0, 0.01):
+        solver = osqp.OSQP()
+        solver.setup(P=sparse.triu(sparse.csc_matrix(p_n), format='csc'), q=q_n,
+                     A=sparse.csc_matrix(phi_n), l=rhs, u=np.full(rhs.shape, np.inf),
+                     verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=True,
+                     max_iter=50000, rho=rho)
+        result = solver.solve(raise_error=False)
+        if result.x is None or not str(result.info.status).startswith('solved'):
+            continue
+        d = np.asarray(result.x) / col
+        if np.all(np.isfinite(d)) and np.all(phi @ d >= rhs - 1e-7):
+            return d
+    return None
 
 
 def rest_omega(height: float, gravity: float) -> float:

@@ -1,0 +1,99 @@
+"""Named planner scenarios shared by the tests: the paper's example and 20+ varied goals."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from bcr_hop_planner.config import ComState, FootGeometry, HopGoal, StartState, standing_start
+
+FEET = FootGeometry()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One hop to plan: a name, a start state and a goal."""
+
+    name: str
+    start: StartState
+    goal: HopGoal
+
+
+def paper_example() -> Scenario:
+    """Sec. IV of the paper: at rest, COM at 0.26 m, hop 0.05 m forward."""
+    return Scenario('paper', standing_start(FEET), HopGoal(np.array([0.05, 0.0])))
+
+
+def moving_start(velocity, position_offset=(0.0, 0.0, 0.0), acceleration=(0.0, 0.0, 0.0),
+                 midpoint=(0.0, 0.0), yaw=0.0, ground_height=0.0) -> StartState:
+    """A standing start whose COM is displaced and moving."""
+    base = standing_start(FEET, midpoint_in_world=midpoint, yaw=yaw,
+                          ground_height=ground_height)
+    com = ComState(base.com.position_in_world + np.asarray(position_offset),
+                   np.asarray(velocity, dtype=float), np.asarray(acceleration, dtype=float))
+    return StartState(com, base.left_foot, base.right_foot)
+
+
+def _goal(x, y, yaw=0.0, ground=0.0, offset=(0.0, 0.0), velocity=(0.0, 0.0)) -> HopGoal:
+    return HopGoal(np.array([x, y]), yaw=yaw, ground_height=ground,
+                   com_end_offset=np.array(offset), com_end_velocity=np.array(velocity))
+
+
+def varied_scenarios() -> list[Scenario]:
+    """At least 20 goals: forward, backward, lateral, diagonal, in place, turning, moving start."""
+    rest = standing_start(FEET)
+    away = standing_start(FEET, midpoint_in_world=(0.3, -0.2), yaw=0.5)
+    c, s = math.cos(0.5), math.sin(0.5)
+    out = [
+        paper_example(),
+        Scenario('in_place', rest, _goal(0.0, 0.0)),
+        Scenario('forward_3cm', rest, _goal(0.03, 0.0)),
+        Scenario('forward_6cm', rest, _goal(0.06, 0.0)),
+        Scenario('backward_3cm', rest, _goal(-0.03, 0.0)),
+        Scenario('backward_6cm', rest, _goal(-0.06, 0.0)),
+        Scenario('left_4cm', rest, _goal(0.0, 0.04)),
+        Scenario('right_4cm', rest, _goal(0.0, -0.04)),
+        Scenario('left_8cm', rest, _goal(0.0, 0.08)),
+        Scenario('diagonal_fl', rest, _goal(0.06, 0.04)),
+        Scenario('diagonal_br', rest, _goal(-0.05, -0.05)),
+        Scenario('diagonal_fr', rest, _goal(0.05, -0.05)),
+        Scenario('turn_left', rest, _goal(0.03, 0.0, yaw=0.3)),
+        Scenario('turn_in_place', rest, _goal(0.0, 0.0, yaw=-0.4)),
+        Scenario('moving_forward', moving_start((0.1, 0.0, 0.0)), _goal(0.05, 0.0)),
+        Scenario('moving_sideways', moving_start((0.0, -0.08, 0.0)), _goal(0.0, -0.03)),
+        Scenario('moving_up', moving_start((0.0, 0.0, 0.05)), _goal(0.04, 0.0)),
+        Scenario('moving_back_left', moving_start((-0.05, 0.05, 0.0)), _goal(-0.02, 0.03)),
+        Scenario('displaced_com', moving_start((0.0, 0.0, 0.0), (0.01, -0.005, 0.0)),
+                 _goal(0.05, 0.0)),
+        Scenario('accelerating_start', moving_start((0.02, 0.0, 0.0), acceleration=(0.0, 0.0,
+                                                                                     1.0)),
+                 _goal(0.05, 0.0)),
+        Scenario('com_end_offset', rest, _goal(0.05, 0.0, offset=(0.01, 0.005))),
+        Scenario('step_up_3cm', rest, _goal(0.05, 0.0, ground=0.03)),
+        Scenario('step_down_3cm', standing_start(FEET, ground_height=0.03),
+                 _goal(0.05, 0.0, ground=0.0)),
+        Scenario('away_and_turned', away,
+                 _goal(0.3 + 0.05 * c, -0.2 + 0.05 * s, yaw=0.6)),
+    ]
+    return out
+
+
+def unreachable_scenarios() -> list[Scenario]:
+    """Well-formed goals that no plan with the ZMP inside the feet reaches (default params)."""
+    rest = standing_start(FEET)
+    return [
+        Scenario('forward_9cm', rest, _goal(0.09, 0.0)),
+        Scenario('backward_9cm', rest, _goal(-0.09, 0.0)),
+        Scenario('forward_14cm', rest, _goal(0.14, 0.0)),
+        Scenario('beyond_max_distance', rest, _goal(0.2, 0.0)),
+    ]
+
+
+def scenario(name: str) -> Scenario:
+    """Return the varied scenario called ``name``."""
+    for item in varied_scenarios():
+        if item.name == name:
+            return item
+    raise KeyError(name)
