@@ -1,0 +1,135 @@
+"""Parameter specs, descriptors, validation and the shipped params file (real rclpy nodes)."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+import os
+
+import pytest
+import rclpy
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.parameter import Parameter
+from rcl_interfaces.msg import ParameterType
+import yaml
+
+from bcr_hop_planner import ros_params
+from bcr_hop_planner.config import FootGeometry, HopParams
+from bcr_hop_planner.exceptions import ConfigError
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PARAMS_FILE = os.path.join(ROOT, 'config', 'planner.yaml')
+
+
+@pytest.fixture()
+def context():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def test_every_dataclass_field_is_a_parameter_with_a_description_and_unit():
+    names = {spec.name for spec in ros_params.PARAMETER_SPECS}
+    assert {f'hop.{f.name}' for f in fields(HopParams)} <= names
+    assert {f'feet.{f.name}' for f in fields(FootGeometry)} <= names
+    for required in ('control_rate_hz', 'world_frame', 'com_state_timeout_s',
+                     'goal_queue_size', 'urdf_path'):
+        assert required in names
+    for spec in ros_params.PARAMETER_SPECS:
+        descriptor = spec.descriptor()
+        assert descriptor.description and f'[{spec.unit}]' in descriptor.description
+        if spec.ros_type == ParameterType.PARAMETER_DOUBLE and spec.low is not None:
+            assert descriptor.floating_point_range[0].from_value <= spec.default
+            assert spec.default <= descriptor.floating_point_range[0].to_value
+
+
+def test_defaults_build_the_dataclass_defaults():
+    config = ros_params.config_from_values({})
+    assert config.params == HopParams() and config.feet == FootGeometry()
+    assert config.control_rate_hz == 500 and config.world_frame == 'world'
+    assert config.diagnostics_every_ticks == 50
+
+
+@pytest.mark.parametrize('values, message', [
+    ({'hop.T2': 0.1}, 'T2'),                       # cross-field: T2 after T1
+    ({'hop.q': [1.0, 2.0, 0.0, 1.0]}, 'q'),
+    ({'hop.zmp_mode': 'magic'}, 'zmp_mode'),
+    ({'hop.beta': 1.0}, 'beta'),
+    ({'feet.width': 0.2}, 'overlap'),
+    ({'control_rate_hz': 5000}, 'control_rate_hz'),
+    ({'world_frame': ''}, 'world_frame'),
+    ({'no_such': 1}, 'unknown'),
+])
+def test_bad_values_are_rejected_naming_the_value(values, message):
+    with pytest.raises(ConfigError, match=message):
+        ros_params.config_from_values(values)
+
+
+def flatten(tree: dict, prefix: str = '') -> dict:
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(flatten(value, f'{prefix}{key}.'))
+        else:
+            out[f'{prefix}{key}'] = value
+    return out
+
+
+def test_the_params_file_lists_every_parameter_with_a_unit_comment():
+    with open(PARAMS_FILE, encoding='utf-8') as stream:
+        text = stream.read()
+    values = flatten(yaml.safe_load(text)['/**']['ros__parameters'])
+    assert set(values) == set(ros_params.SPECS_BY_NAME)
+    assert ros_params.config_from_values(values).params == HopParams()
+    for spec in ros_params.PARAMETER_SPECS:
+        key = spec.name.rpartition('.')[2]
+        line = next(line for line in text.splitlines() if line.strip().startswith(f'{key}:'))
+        assert f'# [{spec.unit}]' in line
+
+
+def test_the_params_file_loads_through_ros_arguments(context):
+    node = rclpy.create_node('planner_node', context=context,
+                             cli_args=['--ros-args', '--params-file', PARAMS_FILE])
+    try:
+        config = ros_params.declare_parameters(node)
+        assert config.params == HopParams()
+        assert node.describe_parameter('hop.T1').description.startswith('Lift-off time')
+    finally:
+        node.destroy_node()
+
+
+def test_overrides_out_of_range_are_refused_by_ros(context):
+    node = rclpy.create_node('planner_node', context=context, parameter_overrides=[
+        Parameter('hop.T1', value=-0.5)])
+    try:
+        with pytest.raises(InvalidParameterValueException):
+            ros_params.declare_parameters(node)
+    finally:
+        node.destroy_node()
+
+
+def test_the_on_set_check_rejects_inconsistent_changes_with_a_reason(context):
+    node = rclpy.create_node('planner_node', context=context)
+    try:
+        ros_params.declare_parameters(node)
+        node.add_on_set_parameters_callback(
+            lambda parameters: ros_params.validate_changes(node.get_parameter, parameters)[0])
+        result = node.set_parameters([Parameter('hop.T1', value=0.35)])[0]  # after T2
+        assert not result.successful and 'T2' in result.reason
+        assert node.get_parameter('hop.T1').value == 0.2
+        result = node.set_parameters([Parameter('hop.zmp_mode', value='wrong')])[0]
+        assert not result.successful and 'zmp_mode' in result.reason
+        both = node.set_parameters_atomically([Parameter('hop.T2', value=0.4),
+                                               Parameter('hop.T', value=0.6)])
+        assert both.successful
+        assert node.get_parameter('hop.T').value == 0.6
+        result = node.set_parameters([Parameter('control_rate_hz', value=1000)])[0]
+        assert not result.successful  # read-only: needs a restart
+    finally:
+        node.destroy_node()
+
+
+def test_the_parameter_table_has_one_row_per_parameter():
+    table = ros_params.parameter_table_markdown().splitlines()
+    assert len(table) == 2 + len(ros_params.PARAMETER_SPECS)
+    assert all(f'`{spec.name}`' in '\n'.join(table) for spec in ros_params.PARAMETER_SPECS)
