@@ -1,0 +1,280 @@
+"""HopPlannerNode in-process with real rclpy: private context, parameter overrides, lockstep."""
+
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from bcr_hop_planner import ros_messages as rm
+from bcr_hop_planner.config import HopParams
+from bcr_hop_planner.node import HopPlannerNode
+from bcr_hop_planner.robot_model import default_robot, default_urdf_path
+
+RATE_HZ = 100
+DT_NS = 1_000_000_000 // RATE_HZ
+T0_NS = 5_000_000_000
+TIMEOUT_S = 10.0
+
+
+class Lockstep:
+    """Drives a node in sim time: /clock in steps of dt, waits for each tick's joint_states."""
+
+    def __init__(self, context, overrides=()):
+        self.node = HopPlannerNode(context=context, parameter_overrides=[
+            Parameter('use_sim_time', value=True), Parameter('control_rate_hz', value=RATE_HZ),
+            *overrides])
+        self.driver = rclpy.create_node('lockstep_driver', context=context)
+        self.joint_states: list[JointState] = []
+        self.com: list[PointStamped] = []
+        self.markers: list[MarkerArray] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        d = self.driver
+        d.create_subscription(JointState, 'joint_states', self.joint_states.append, 1000)
+        d.create_subscription(PointStamped, 'com_reference', self.com.append, 1000)
+        d.create_subscription(MarkerArray, 'zmp_markers', self.markers.append, 1000)
+        d.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 100)
+        self.clock = d.create_publisher(Clock, '/clock', 10)
+        self.goal = d.create_publisher(PoseStamped, 'hop_goal', 10)
+        self.goals = d.create_publisher(PoseArray, 'hop_goals', 10)
+        self.com_state = d.create_publisher(Odometry, 'com_state', 10)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(d)
+        self.now_ns = T0_NS
+        self.spin_until(lambda: self.clock.get_subscription_count() > 0
+                        and self.goal.get_subscription_count() > 0
+                        and self.goals.get_subscription_count() > 0
+                        and self.com_state.get_subscription_count() > 0
+                        and d.count_publishers('joint_states') > 0)
+        self.publish_clock()  # t0: tick 0
+
+    def spin_until(self, condition, timeout_s: float = TIMEOUT_S) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            assert time.monotonic() < deadline, 'timed out waiting in lockstep'
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def publish_clock(self) -> None:
+        self.clock.publish(Clock(clock=rm.time_from_ns(self.now_ns)))
+        self.spin_until(lambda: self.joint_states
+                        and rm.ns_from_time(self.joint_states[-1].header.stamp) == self.now_ns)
+
+    def step(self, ticks: int) -> None:
+        for _ in range(ticks):
+            self.now_ns += DT_NS
+            self.publish_clock()
+
+    def send(self, publisher, msg, topic: str) -> None:
+        before = self.node.received_counts[topic]
+        publisher.publish(msg)
+        self.spin_until(lambda: self.node.received_counts[topic] > before)
+
+    def last_diagnostics(self) -> tuple[int, dict[str, str]]:
+        status = self.diagnostics[-1].status[0]
+        return status.level, {kv.key: kv.value for kv in status.values}
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.driver.destroy_node()
+
+
+@pytest.fixture()
+def context():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def goal_msg(x: float, y: float = 0.0, yaw: float = 0.0, frame: str = 'world',
+             stamp_ns: int = 0) -> PoseStamped:
+    return PoseStamped(header=rm.header(stamp_ns, frame), pose=rm.goal_poses([(x, y, yaw)])[0])
+
+
+def test_lockstep_ticks_are_stamped_exactly_and_carry_the_urdf_joints(context):
+    run = Lockstep(context)
+    try:
+        run.step(20)
+        stamps = [rm.ns_from_time(m.header.stamp) for m in run.joint_states]
+        assert stamps == [T0_NS + k * DT_NS for k in range(21)]
+        assert tuple(run.joint_states[-1].name) == default_robot().joint_names
+        assert len(run.joint_states[-1].velocity) == len(run.joint_states[-1].name)
+        assert run.node.ticks == 21
+    finally:
+        run.close()
+
+
+def test_a_goal_sequence_is_hopped_and_the_com_reference_reaches_the_goal(context):
+    run = Lockstep(context)
+    try:
+        poses = rm.goal_poses([(0.04, 0.0, 0.0), (0.08, 0.02, 0.1)])
+        run.send(run.goals, PoseArray(header=rm.header(0, 'world'), poses=poses), 'hop_goals')
+        run.step(int(2 * HopParams().T * RATE_HZ) + 15)
+        final = run.com[-1]
+        assert final.header.frame_id == 'world'
+        np.testing.assert_allclose([final.point.x, final.point.y], [0.08, 0.02], atol=2e-3)
+        assert run.node.controller.hops_completed == 2
+        namespaces = {m.ns for array in run.markers for m in array.markers}
+        assert namespaces == {rm.NS_ZMP_NOW, rm.NS_COM_NOW, rm.NS_SUPPORT_POLYGON,
+                              rm.NS_COM_TRAJECTORY, rm.NS_ZMP_TRAJECTORY}
+        for array in run.markers:
+            assert array.markers  # something on the topic every tick
+            for marker in array.markers:
+                assert marker.header.frame_id == 'world'
+                assert marker.action in (Marker.ADD, Marker.DELETE)
+        level, values = run.last_diagnostics()
+        assert level == DiagnosticStatus.OK and values['hops_completed'] == '2'
+    finally:
+        run.close()
+
+
+def test_a_goal_in_another_frame_is_rejected_in_diagnostics_and_the_node_goes_on(context):
+    run = Lockstep(context)
+    try:
+        run.send(run.goal, goal_msg(0.05, frame='map'), 'hop_goal')
+        run.send(run.goal, goal_msg(1.5), 'hop_goal')  # infeasible: too far
+        run.send(run.goal, goal_msg(0.03), 'hop_goal')
+        run.step(int(HopParams().T * RATE_HZ) + 15)
+        level, values = run.last_diagnostics()
+        assert level == DiagnosticStatus.WARN
+        assert values['rejected_invalid'] == '1' and values['rejected_infeasible'] == '1'
+        assert 'infeasible' in values['last_rejection']
+        assert run.node.controller.hops_completed == 1
+        np.testing.assert_allclose(run.com[-1].point.x, 0.03, atol=2e-3)
+    finally:
+        run.close()
+
+
+def test_the_com_estimate_is_used_at_the_hop_boundary(context):
+    run = Lockstep(context, overrides=[Parameter('com_state_timeout_s', value=0.5)])
+    try:
+        odometry = Odometry()
+        odometry.header = rm.header(run.now_ns, 'world')
+        odometry.pose.pose.position.x, odometry.pose.pose.position.z = 0.003, 0.262
+        odometry.twist.twist.linear.x = 0.04
+        run.send(run.com_state, odometry, 'com_state')
+        run.send(run.goal, goal_msg(0.05), 'hop_goal')
+        run.step(2)
+        plan = run.node.controller._plan
+        assert run.node.controller._planned_from == 'estimate'
+        np.testing.assert_array_equal(plan.start.com.position_in_world, [0.003, 0.0, 0.262])
+        np.testing.assert_array_equal(plan.start.com.velocity_in_world, [0.04, 0.0, 0.0])
+    finally:
+        run.close()
+
+
+def test_parameters_are_validated_and_applied_from_the_next_hop(context):
+    run = Lockstep(context)
+    try:
+        node = run.node
+        result = node.set_parameters([Parameter('hop.T2', value=0.1)])[0]
+        assert not result.successful and 'T2' in result.reason
+        result = node.set_parameters([Parameter('hop.lift_height', value=0.03)])[0]
+        assert result.successful
+        run.send(run.goal, goal_msg(0.04), 'hop_goal')
+        run.step(2)
+        assert node.controller._plan.params.lift_height == 0.03
+    finally:
+        run.close()
+
+
+def test_cancel_drops_the_queue_and_the_hop_in_flight_finishes(context):
+    run = Lockstep(context)
+    try:
+        poses = rm.goal_poses([(0.03, 0.0, 0.0), (0.06, 0.0, 0.0), (0.09, 0.0, 0.0)])
+        run.send(run.goals, PoseArray(header=rm.header(0, 'world'), poses=poses), 'hop_goals')
+        run.step(3)
+        client = run.driver.create_client(Trigger, '/planner_node/cancel')
+        run.spin_until(client.service_is_ready)
+        future = client.call_async(Trigger.Request())
+        run.spin_until(future.done)
+        assert future.result().success and 'dropped 2' in future.result().message
+        run.step(int(HopParams().T * RATE_HZ) + 5)
+        assert run.node.controller.hops_completed == 1
+        np.testing.assert_allclose(run.com[-1].point.x, 0.03, atol=2e-3)
+    finally:
+        run.close()
+
+
+def test_a_malformed_robot_description_is_rejected_and_the_model_kept(context):
+    run = Lockstep(context)
+    try:
+        qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        publisher = run.driver.create_publisher(String, 'robot_description', qos)
+        original = run.node.controller.robot
+        run.send(publisher, String(data='<robot name="broken"><link'), 'robot_description')
+        run.step(2)
+        assert run.node.controller.robot is original
+        assert tuple(run.joint_states[-1].name) == default_robot().joint_names
+        assert 'robot_description rejected' in run.node._last_error
+        with open(default_urdf_path(), encoding='utf-8') as stream:
+            run.send(publisher, String(data=stream.read()), 'robot_description')
+        run.step(2)
+        assert run.node.controller.robot is not original  # a valid one is adopted
+        assert tuple(run.joint_states[-1].name) == default_robot().joint_names
+    finally:
+        run.close()
+
+
+def drive_and_record(context) -> list[tuple[int, bytes, bytes]]:
+    run = Lockstep(context)
+    try:
+        odometry = Odometry()
+        odometry.header = rm.header(T0_NS + 3 * DT_NS, 'world')
+        odometry.pose.pose.position.z = 0.26
+        odometry.twist.twist.linear.y = 0.01
+        run.send(run.com_state, odometry, 'com_state')
+        poses = rm.goal_poses([(0.05, 0.0, 0.0), (0.02, 0.03, -0.1)])
+        run.send(run.goals, PoseArray(header=rm.header(T0_NS + 5 * DT_NS, 'world'),
+                                      poses=poses), 'hop_goals')
+        run.step(60)
+        return [(rm.ns_from_time(m.header.stamp), bytes(m.position), bytes(m.velocity))
+                for m in run.joint_states]
+    finally:
+        run.close()
+
+
+def test_two_fresh_nodes_fed_the_same_inputs_publish_identical_joint_states(context):
+    first = drive_and_record(context)
+    second = drive_and_record(context)
+    assert len(first) == 61 and first == second
+    assert first[10][1] != first[50][1]  # it did move
+
+
+def test_wall_clock_mode_keeps_publishing_while_idle(context):
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('control_rate_hz', value=200)])
+    probe = rclpy.create_node('probe', context=context)
+    received: list[JointState] = []
+    probe.create_subscription(JointState, 'joint_states', received.append, 1000)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    try:
+        deadline = time.monotonic() + TIMEOUT_S
+        while len(received) < 50 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert len(received) >= 50
+        stamps = np.array([rm.ns_from_time(m.header.stamp) for m in received])
+        assert np.all(np.diff(stamps) > 0)
+        assert np.all((stamps - stamps[0]) % (1_000_000_000 // 200) == 0)  # on the schedule
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        probe.destroy_node()
