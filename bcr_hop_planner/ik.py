@@ -250,7 +250,8 @@ class WeightedIk:
         norm = math.sqrt(q[3:7] @ q[3:7])
         if abs(norm - 1.0) > 1e-3:
             raise IkError(f'q_prev base quaternion q_prev[3:7] must be unit, got {norm=}')
-        q[3:7] /= norm
+        if abs(norm - 1.0) > 1e-12:
+            q[3:7] /= norm
         if not isinstance(sample, PlanSample):
             raise IkError(f'sample must be a PlanSample, got {type(sample).__name__}')
         if (isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating))
