@@ -83,8 +83,8 @@ class IkWeights:
     posture: float = 0.01
     damping: float = 1e-6
     max_iterations: int = 4
-    com_tolerance: float = 1e-5
-    sole_tolerance: float = 1e-5
+    com_tolerance: float = 1e-6
+    sole_tolerance: float = 1e-6
     soft_tolerance: float = 1e-6
     step_tolerance: float = 1e-5
     soft_progress: float = 0.8
