@@ -268,9 +268,13 @@ class HopPlannerNode(Node):
                 self.ticks_skipped += skip
                 k += skip
                 continue
+            if not self.context.ok():
+                break  # shutting down (e.g. SIGINT): rclpy invalidated the publishers
             try:
                 self.run_tick(k, lateness_s)
             except Exception as exn:  # noqa: BLE001 - never stop publishing
+                if not self.context.ok():
+                    break
                 self.get_logger().error(f'tick {k} failed: {type(exn).__name__}: {exn}',
                                         throttle_duration_sec=1.0)
             k += 1
