@@ -375,12 +375,35 @@ class HopMetrics:
     flight_time: float
 
 
+GOAL_MATCH_DISTANCE_M = 0.01
+
+
+def _match_goal(series: Series, last: int, pointer: int) -> tuple[Optional[Goal], int]:
+    """Return the goal of the hop ending at tick ``last`` and the next unused goal index.
+
+    The goal is the next unused one (in the order sent) whose landing midpoint is within 1 cm
+    of the planned ZMP there (the centre of the landing support), else the nearest unused one.
+    Goals the node rejected are skipped that way.
+    """
+    candidates = series.goals[pointer:]
+    if not candidates:
+        return None, pointer
+    point = series.zmp_reference[last]
+    if not np.all(np.isfinite(point)):
+        point = series.com_reference[last]
+    distances = [math.hypot(goal.x - point[0], goal.y - point[1]) for goal in candidates]
+    near = [i for i, d in enumerate(distances) if d < GOAL_MATCH_DISTANCE_M]
+    best = near[0] if near else int(np.argmin(distances))
+    return candidates[best], pointer + best + 1
+
+
 def hop_metrics(series: Series) -> list[HopMetrics]:
     """Return the metrics of every hop found in ``series``."""
     metrics = []
+    pointer = 0
     for index, span in enumerate(hop_spans(series)):
-        goal = series.goals[index] if index < len(series.goals) else None
         last = span.end - 1
+        goal, pointer = _match_goal(series, last, pointer)
         if goal is None:
             err_ref = err_fk = float('nan')
         else:
