@@ -2,6 +2,7 @@
 
 from glob import glob
 import os
+import sys
 
 from setuptools import find_packages, setup
 
@@ -10,6 +11,14 @@ package_name = 'bcr_hop_planner'
 
 def _files(pattern: str) -> list[str]:
     return sorted(path for path in glob(pattern) if os.path.isfile(path))
+
+
+# `ros2 run` looks for <prefix>/lib/bcr_hop_planner/planner_node. colcon runs `setup.py install`
+# (or `develop`), which honours setup.cfg's install_scripts and puts the console script there;
+# pip builds a wheel, whose console scripts always land in <prefix>/bin, so for pip a small
+# wrapper is shipped as a data file into lib/bcr_hop_planner/ (it execs ../../bin/planner_node).
+_SETUP_PY_INSTALL = any(command in ('install', 'develop') for command in sys.argv[1:])
+_LIB_WRAPPER = [] if _SETUP_PY_INSTALL else [('lib/' + package_name, ['scripts/planner_node'])]
 
 
 setup(
@@ -22,6 +31,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', _files('config/*.yaml')),
         ('share/' + package_name + '/urdf', _files('bcr_hop_planner/data/*.urdf')),
+        ('share/' + package_name + '/msg_docs', _files('msg_docs/*.md')),
+        *_LIB_WRAPPER,
     ],
     python_requires='>=3.10',
     # Kept to what a ROS install lacks: pinocchio and rclpy come from the ROS install there
