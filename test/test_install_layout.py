@@ -108,10 +108,13 @@ def test_colcon_build_installs_the_ros_layout(tmp_path):
 def test_a_pip_install_registers_the_package_and_provides_the_scripts(tmp_path):
     prefix = str(tmp_path / 'prefix')
     install = subprocess.run(
+        # --ignore-installed: without it pip first UNINSTALLS the venv's (editable) copy
         [os.path.join(VENV_BIN, 'python'), '-m', 'pip', 'install', '--quiet', '--no-deps',
-         '--no-build-isolation', '--prefix', prefix, source_copy(tmp_path)],
+         '--no-build-isolation', '--ignore-installed', '--prefix', prefix,
+         source_copy(tmp_path)],
         env=dict(os.environ), capture_output=True, text=True, timeout=300)
     assert install.returncode == 0, install.stdout + install.stderr
+    assert 'uninstall' not in (install.stdout + install.stderr).lower()
     check_layout(prefix)
     for script in ('planner_node', 'bcr-hop'):
         path = os.path.join(prefix, 'bin', script)
