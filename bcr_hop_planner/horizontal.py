@@ -73,7 +73,7 @@ class BcrSystem:
 
     @property
     def gamma(self) -> float:
-        """gamma = 1 / (beta^2 - 1) [-]."""
+        """Gamma = 1 / (beta^2 - 1) [-]."""
         return 1.0 / (self.beta * self.beta - 1.0)
 
     def chi(self, x0: float, v0: float, xZ1: float, xZ2: float) -> np.ndarray:

@@ -335,7 +335,7 @@ def _omegas(params: HopParams, z0: float, ground0: float, h: tuple[float, float]
     if params.vertical_mode == 'paper':
         return math.sqrt(g / (z0 - ground0)), math.sqrt(g / params.zT)
     out = []
-    for step, w2 in zip(h, w2_half):
+    for _step, w2 in zip(h, w2_half):
         # trapezoid on the half-step grid
         mean = float(np.sum(w2[1:-1]) + 0.5 * (w2[0] + w2[-1])) / (w2.size - 1)
         if not mean > 0.0:

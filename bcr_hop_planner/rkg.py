@@ -98,7 +98,8 @@ def gill_prefix_maps(h, w2_half: np.ndarray, e_half: np.ndarray) -> np.ndarray:
     Several independent phases can be processed in one call (leading batch dimensions).
 
     Args:
-        h: Step size [s]: a scalar, or one per batch entry (shape of the batch dims).
+        h: Step size [s]: a scalar, one per batch entry (shape of the batch dims), or one per
+            step (shape (..., N)).
         w2_half: w^2 at t_0, t_0 + h/2, t_1, ..., t_N, shape (..., 2N + 1) [1/s^2].
         e_half: e(t) at the same times [-].
 
@@ -107,7 +108,11 @@ def gill_prefix_maps(h, w2_half: np.ndarray, e_half: np.ndarray) -> np.ndarray:
     """
     w2_half = np.asarray(w2_half, dtype=float)
     batch = w2_half.shape[:-1]
-    hh = np.asarray(h, dtype=float).reshape(batch + (1, 1, 1))
+    hh = np.asarray(h, dtype=float)
+    if hh.ndim == len(batch):  # one step size per phase
+        hh = hh.reshape(batch + (1, 1, 1))
+    else:  # one step size per step
+        hh = hh.reshape(hh.shape + (1, 1))
     mats = _system_matrices(w2_half, np.asarray(e_half, dtype=float))
     a1 = mats[..., 0:-1:2, :, :] * hh
     a2 = mats[..., 1::2, :, :] * hh

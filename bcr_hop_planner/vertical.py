@@ -31,7 +31,8 @@ import numpy as np
 from bcr_hop_planner.config import HopParams
 from bcr_hop_planner.exceptions import InfeasibleGoal
 
-_N_CHECK = 200  # grid points per support phase for the bound check
+_N_CHECK = 200  # grid intervals per support phase for the bound (and the QP's samples)
+_N_VERIFY = 1000  # grid intervals per support phase for the final verification
 _BUMP_DEGREE = 4
 
 
@@ -271,27 +272,39 @@ def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: 
     g = params.gravity
     s = np.arange(_N_CHECK + 1) * (h / _N_CHECK)
     bound = force_lower_bound(s + t_start, params, u0)
+    s_fine = np.arange(_N_VERIFY + 1) * (h / _N_VERIFY)
+    bound_fine = force_lower_bound(s_fine + t_start, params, u0)
     c = np.array(coeffs)
     u_q = _poly_grid(c, s, 2) + g
     basis, phi, pinv = _bump_basis(h, _N_CHECK, _BUMP_DEGREE)
     dev = u_q - float(np.mean(u_q))
-    d = -(pinv @ dev)
-    u = u_q + phi @ d
-    tol = 1e-9
-    if not np.all(u >= bound - tol):
-        # a small safety on the sampled bound, vanishing where the bound does (at T1/T2)
-        safety = 1e-3 * np.clip(bound / max(params.fz_margin, 1e-9), 0.0, 1.0)
-        rhs = bound - u_q + safety
-        # end points: the bump cannot change u there and the boundary values hold exactly
-        free = np.max(np.abs(phi), axis=1) > 1e-9
-        d = _bump_qp(phi[free], rhs[free], phi.T @ phi, phi.T @ dev)
-        u = u_q + phi @ d if d is not None else u_q
-    if d is not None and np.all(u >= bound - 1e-6):
+
+    def assemble(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         new = c.copy()
         for dj, b in zip(d, basis):
             new = np.polynomial.polynomial.polyadd(new, dj * b)
-        return tuple(float(v) for v in new), u
-    violation = float(np.max(bound - u))
+        return new, _poly_grid(new, s_fine, 2) + g
+
+    d = -(pinv @ dev)
+    new, u = assemble(d)
+    tol = 1e-9
+    # sampled safety on the bound, vanishing where the bound does (at T1/T2); grows if the
+    # fine-grid verification still finds a dip between the QP's samples
+    relative = np.clip(bound / max(params.fz_margin, 1e-9), 0.0, 1.0)
+    free = np.max(np.abs(phi), axis=1) > 1e-9  # the bump cannot change u at the end points
+    for safety in (0.0, 0.01, 0.05, 0.2):
+        if safety > 0.0:
+            rhs = bound - u_q + safety * max(params.fz_margin, 0.1) * relative
+            d = _bump_qp(phi[free], rhs[free], phi.T @ phi, phi.T @ dev)
+            if d is None:
+                break
+            new, u = assemble(d)
+        if np.all(u >= bound_fine - tol):
+            u_grid = _poly_grid(new, s, 2) + g
+            return tuple(float(v) for v in new), u_grid
+    if d is None:
+        u = _poly_grid(c, s_fine, 2) + g
+    violation = float(np.max(bound_fine - u))
     phase = 'take-off' if t_start == 0.0 else 'landing'
     raise InfeasibleGoal(
         f"no vertical profile keeps z'' + g >= the force bound in the {phase} support phase "

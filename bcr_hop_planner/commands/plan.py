@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-HELP = ('plan the paper\'s example hop (or --goal-x/--goal-y/--goal-yaw) in paper and default '
+HELP = ("plan the paper's example hop (or --goal-x/--goal-y/--goal-yaw) in paper and default "
         'mode; print the table (or --json), optionally write the Fig. 6-style PNG')
 
 MODES = ('paper', 'default')

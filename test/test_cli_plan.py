@@ -1,0 +1,53 @@
+"""``bcr-hop plan``: the table, the JSON contract, the figure and goal overrides."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from bcr_hop_planner.cli import main
+from bcr_hop_planner.commands.plan import plan_example_report
+
+REQUIRED = ('xZ0', 'xZT', 'xT', 'vT', 'x1', 'v1', 'end_error_plan', 'end_error_rkg',
+            'end_error_corrected', 'min_fz_margin', 'min_zmp_margin')
+
+
+def test_json_maps_each_mode_to_the_required_finite_numbers(capsys):
+    assert main(['plan', '--example', 'paper', '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report) == {'paper', 'default'}
+    for mode, entry in report.items():
+        for key in REQUIRED:
+            assert isinstance(entry[key], float), (mode, key)
+            assert math.isfinite(entry[key]), (mode, key)
+    assert report['paper']['min_fz_margin'] < 0.0  # the quartic pulls
+    assert report['default']['min_fz_margin'] >= 0.0
+    assert abs(report['default']['end_error_corrected']) < 0.002
+    assert report['default']['min_zmp_margin'] > 0.0
+    assert report['paper']['xZ0'] < 0.0 < report['paper']['xZT']
+
+
+def test_table_lists_both_modes_and_every_quantity(capsys):
+    assert main(['plan', '--example', 'paper']) == 0
+    out = capsys.readouterr().out
+    assert 'paper' in out and 'default' in out
+    for key in REQUIRED:
+        assert key in out
+
+
+def test_figure_is_written(tmp_path, capsys):
+    path = tmp_path / 'fig.png'
+    assert main(['plan', '--example', 'paper', '--figure', str(path)]) == 0
+    assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert str(path) in capsys.readouterr().out
+
+
+def test_goal_overrides_and_an_unreachable_goal(capsys):
+    report = plan_example_report(goal_x=-0.03, goal_y=0.02, goal_yaw=0.2)
+    assert report['default']['xT'] == pytest.approx(-0.03, abs=0.02)
+    assert main(['plan', '--goal-x', '0.12', '--json']) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert 'error' in report['default']
+    assert report['default']['condition'] in ('end_tolerance', 'end_velocity_tolerance')
