@@ -144,6 +144,8 @@ class DemoResult:
         tick_wall_ms_p99: 99th percentile of it [ms].
         hops_completed: Hops the node reported completed.
         goals_rejected: Goals the node rejected.
+        node_pid: Process id the node had (it has been stopped).
+        node_exit_code: Exit code of the node.
     """
 
     out_dir: Path
@@ -157,6 +159,8 @@ class DemoResult:
     tick_wall_ms_p99: float
     hops_completed: int
     goals_rejected: int
+    node_pid: int
+    node_exit_code: int
 
 
 def default_params_file() -> Path:
@@ -322,6 +326,10 @@ def run_demo(out_dir: Optional[Path | str] = None, settings: DemoSettings = Demo
     log = (out_dir / 'node.log').open('w')
     process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
                                stdin=subprocess.DEVNULL, start_new_session=True)
+    show.show(f'[demo] planner_node started (pid {process.pid}); log: {out_dir / "node.log"}',
+              force=True)
+    if show.tty:
+        show.stream.write('\n')
     context = rclpy.Context()
     writer = None
     driver = driver_node = executor = None
@@ -371,7 +379,8 @@ def run_demo(out_dir: Optional[Path | str] = None, settings: DemoSettings = Demo
     wall = time.perf_counter() - began
     stream.write(f'[demo] node stopped (exit code {code}); {state["ticks"]} ticks, '
                  f'{state["sim_s"]:.3f} s sim time in {wall:.1f} s wall\n')
-    return _analyse(out_dir, bag_path, settings, state, wall, driver.tick_wall_s, stream)
+    return _analyse(out_dir, bag_path, settings, state, wall, driver.tick_wall_s, stream,
+                    process.pid, code)
 
 
 class _Listener:
@@ -493,7 +502,8 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
 
 
 def _analyse(out_dir: Path, bag_path: Path, settings: DemoSettings, state: Mapping[str, Any],
-             wall: float, tick_wall_s: Sequence[float], stream: TextIO) -> DemoResult:
+             wall: float, tick_wall_s: Sequence[float], stream: TextIO, pid: int,
+             code: int) -> DemoResult:
     import numpy as np
 
     from bcr_hop_planner import plots
@@ -527,7 +537,7 @@ def _analyse(out_dir: Path, bag_path: Path, settings: DemoSettings, state: Mappi
     stream.flush()
     return DemoResult(out_dir, bag_path, table, tuple(written), int(state['ticks']),
                       float(state['sim_s']), wall, p50, p99, int(state['hops_done']),
-                      int(state['rejected']))
+                      int(state['rejected']), pid, code)
 
 
 def _yaml_dump(values: Mapping[str, Any]) -> str:
