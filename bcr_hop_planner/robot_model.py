@@ -106,6 +106,7 @@ class RobotModel:
         left_sole_frame_id / right_sole_frame_id / trunk_frame_id: pinocchio frame ids.
         reference_posture: Weak posture target in ``joint_names`` order [rad].
         characteristic_length: l of eq. 25 [m].
+        urdf_xml: URDF text of the model, or None.
     """
 
     model: pin.Model
@@ -126,13 +127,15 @@ class RobotModel:
     trunk_frame_id: int
     reference_posture: np.ndarray
     characteristic_length: float
+    urdf_xml: str | None
 
-    def __init__(self, model: pin.Model, config: RobotConfig) -> None:
+    def __init__(self, model: pin.Model, config: RobotConfig, urdf_xml: str | None = None) -> None:
         """Check the model against the config and index its joints.
 
         Args:
             model: A pinocchio model whose root joint is a free flyer.
             config: Frame names and joint order.
+            urdf_xml: The URDF text the model came from (kept for geometry queries).
 
         Raises:
             ModelError: Missing frames, unsupported joints, bad joint order or posture size.
@@ -207,6 +210,7 @@ class RobotModel:
         self.trunk_frame_id = int(frame_ids['trunk_frame'])
         self.reference_posture = _read_only(posture)
         self.characteristic_length = config.characteristic_length
+        self.urdf_xml = urdf_xml
 
     # ---- configuration helpers -------------------------------------------------------------
     def check_configuration(self, q: np.ndarray, name: str = 'q') -> np.ndarray:
@@ -332,7 +336,60 @@ class RobotModel:
         return q
 
 
-def _parse(urdf_path: str | None, urdf_xml: str | None) -> pin.Model:
+def describe(robot: RobotModel) -> dict:
+    """Measured specifications of a robot (for the README table): size, mass, COM, limits.
+
+    Upright means every joint at 0 (clipped to its limits) with the soles on z = 0; the
+    height is the top of the collision geometry (of the highest joint without a URDF text).
+    """
+    joints = np.clip(np.zeros(len(robot.joint_names)), robot.joint_position_lower,
+                     robot.joint_position_upper)
+    q = robot.configuration_from_joints(np.eye(4), joints)
+    q[2] -= 0.5 * (robot.left_sole_transform(q)[2, 3] + robot.right_sole_transform(q)[2, 3])
+    left = robot.left_sole_transform(q)[:3, 3]
+    right = robot.right_sole_transform(q)[:3, 3]
+    pin.forwardKinematics(robot.model, robot.data, q)
+    top = max(float(robot.data.oMi[i].translation[2]) for i in range(1, robot.model.njoints))
+    if robot.urdf_xml is not None:  # top of the collision boxes and cylinders
+        geometry = pin.buildGeomFromUrdfString(robot.model, robot.urdf_xml,
+                                               pin.GeometryType.COLLISION)
+        geometry_data = geometry.createData()
+        pin.updateGeometryPlacements(robot.model, robot.data, geometry, geometry_data)
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        for index, obj in enumerate(geometry.geometryObjects):
+            shape = obj.geometry
+            if hasattr(shape, 'halfSide'):
+                half = np.array(shape.halfSide)
+            elif hasattr(shape, 'halfLength'):
+                half = np.array([shape.radius, shape.radius, shape.halfLength])
+            else:
+                continue
+            placement = geometry_data.oMg[index]
+            top = max(top, float((placement.rotation @ (corners * half).T)[2].max()
+                                 + placement.translation[2]))
+    bodies = {robot.model.names[i]: float(robot.model.inertias[i].mass)
+              for i in range(1, robot.model.njoints)}
+    return {
+        'name': robot.model.name,
+        'joints': len(robot.joint_names),
+        'nq': robot.nq,
+        'nv': robot.nv,
+        'mass_kg': robot.mass,
+        'com_upright_m': robot.com_position(q).tolist(),
+        'height_upright_m': top,
+        'left_sole_upright_m': left.tolist(),
+        'right_sole_upright_m': right.tolist(),
+        'mass_per_joint_body_kg': bodies,
+        'position_limits_rad': dict(zip(robot.joint_names, zip(
+            robot.joint_position_lower.tolist(), robot.joint_position_upper.tolist()))),
+        'velocity_limits_rad_s': dict(zip(robot.joint_names,
+                                          robot.joint_velocity_limit.tolist())),
+        'effort_limits_nm': dict(zip(robot.joint_names, robot.joint_effort_limit.tolist())),
+        'characteristic_length_m': robot.characteristic_length,
+    }
+
+
+def _parse(urdf_path: str | None, urdf_xml: str | None) -> tuple[pin.Model, str]:
     if (urdf_path is None) == (urdf_xml is None):
         raise ModelError(f'give exactly one of urdf_path or urdf_xml, got {urdf_path=} and '
                          f'urdf_xml={"<text>" if urdf_xml is not None else None}')
@@ -352,7 +409,7 @@ def _parse(urdf_path: str | None, urdf_xml: str | None) -> pin.Model:
         raise ModelError(f'malformed URDF XML ({urdf_path or "robot_description"}): {exn}') \
             from exn
     try:
-        return pin.buildModelFromXML(urdf_xml, pin.JointModelFreeFlyer())
+        return pin.buildModelFromXML(urdf_xml, pin.JointModelFreeFlyer()), urdf_xml
     except (RuntimeError, ValueError) as exn:
         raise ModelError(f'pinocchio cannot build a model from the URDF '
                          f'({urdf_path or "robot_description"}): {exn}') from exn
@@ -377,7 +434,8 @@ def load_robot(urdf_path: str | None = None, urdf_xml: str | None = None,
     config = RobotConfig() if config is None else config
     if not isinstance(config, RobotConfig):
         raise ModelError(f'config must be a RobotConfig, got {type(config).__name__}')
-    return RobotModel(_parse(urdf_path, urdf_xml), config)
+    model, text = _parse(urdf_path, urdf_xml)
+    return RobotModel(model, config, text)
 
 
 def default_urdf_path() -> str:
@@ -388,3 +446,8 @@ def default_urdf_path() -> str:
 def default_robot() -> RobotModel:
     """The shipped UT-mu2-like robot (20 joints, 0.54 m, 7.5 kg)."""
     return load_robot(default_urdf_path(), config=RobotConfig())
+
+
+if __name__ == '__main__':
+    import json
+    print(json.dumps(describe(default_robot()), indent=1))

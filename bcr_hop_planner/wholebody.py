@@ -52,7 +52,7 @@ class WholebodyTrace:
         com_actual: COM of ``q`` [m], (N, 3).
         zmp_planned: Planned ZMP [m], (N, 3); NaN in flight.
         zmp_wholebody: ZMP of the RNEA contact wrench on the planned ground [m], (N, 3); NaN in
-            flight.
+            flight and at the first and last ticks (one-sided differences).
         contact_wrench_in_world: RNEA floating-base wrench (force [N], moment about the world
             origin [N m]) in world axes, (N, 6).
         angular_momentum: Centroidal angular momentum [kg m^2/s], (N, 3).
@@ -239,7 +239,8 @@ def _analyse(robot: RobotModel, rows: dict, dt: float, gravity: float) -> Wholeb
         roll[k], pitch[k] = rpy[0], rpy[1]
         left[k] = data.oMf[robot.left_sole_frame_id].translation
         right[k] = data.oMf[robot.right_sole_frame_id].translation
-        if rows['left_contact'][k] or rows['right_contact'][k]:
+        # The first and last ticks have one-sided differences: no ZMP there.
+        if (rows['left_contact'][k] or rows['right_contact'][k]) and 0 < k < n - 1:
             ground = zmp_planned[k, 2] if math.isfinite(zmp_planned[k, 2]) else 0.0
             zmp_wb[k] = zmp_of_wrench(wrenches[k], ground)
     return WholebodyTrace(
@@ -269,6 +270,8 @@ def wholebody_summary(trace: WholebodyTrace) -> dict:
         zmp_outside_support_s: Time in support during which the inverse-dynamics ZMP is outside
             the planned support polygon, or the ground would have to pull (fz <= 0) [s].
         min_normal_force_ratio: Min over support ticks of fz / (m g) [-].
+
+    Support statistics leave out the first and last ticks (one-sided differences).
         flight_angular_momentum_max: Max norm of the centroidal angular momentum in flight
             [kg m^2/s] (the plan wants 0).
         com_tracking_error_max: Max distance between the COM of ``q`` and the plan [m].
@@ -290,12 +293,14 @@ def wholebody_summary(trace: WholebodyTrace) -> dict:
         raise BcrError(f'wholebody_summary needs a WholebodyTrace, got {type(trace).__name__}')
     support = trace.left_in_contact | trace.right_in_contact
     flight = ~support
+    evaluated = support.copy()
+    evaluated[[0, -1]] = False  # one-sided differences at the ends
     weight = trace.mass * trace.gravity
     fz = trace.contact_wrench_in_world[:, 2]
-    loaded = support & (fz >= MIN_NORMAL_FORCE_FRACTION * weight)
+    loaded = evaluated & (fz >= MIN_NORMAL_FORCE_FRACTION * weight)
     error = np.linalg.norm(trace.zmp_wholebody[:, :2] - trace.zmp_planned[:, :2], axis=1)
     outside = 0
-    for k in np.flatnonzero(support):
+    for k in np.flatnonzero(evaluated):
         if fz[k] <= 0.0 or not point_in_polygon(trace.zmp_wholebody[k, :2],
                                                 trace.support_polygons[k]):
             outside += 1
@@ -318,7 +323,8 @@ def wholebody_summary(trace: WholebodyTrace) -> dict:
         'zmp_error_max': float(error[loaded].max()) if loaded.any() else 0.0,
         'zmp_error_rms': float(np.sqrt(np.mean(error[loaded] ** 2))) if loaded.any() else 0.0,
         'zmp_outside_support_s': outside * trace.dt,
-        'min_normal_force_ratio': float(fz[support].min() / weight) if support.any() else 0.0,
+        'min_normal_force_ratio': (float(fz[evaluated].min() / weight) if evaluated.any()
+                                   else 0.0),
         'flight_angular_momentum_max': flight_l,
         'com_tracking_error_max': float(np.linalg.norm(
             trace.com_actual - trace.com_planned, axis=1).max()),
@@ -355,7 +361,9 @@ def write_wholebody_figure(trace: WholebodyTrace, path: str) -> None:
 
     support = trace.left_in_contact | trace.right_in_contact
     fz = trace.contact_wrench_in_world[:, 2]
-    loaded = support & (fz >= MIN_NORMAL_FORCE_FRACTION * trace.mass * trace.gravity)
+    weight = trace.mass * trace.gravity
+    loaded = (support & np.isfinite(trace.zmp_wholebody[:, 0])
+              & (fz >= MIN_NORMAL_FORCE_FRACTION * weight))
     figure, axes = pyplot.subplots(3, 1, figsize=(7.0, 8.0), sharex=True)
     t = trace.t
     for axis_index, (axis, label) in enumerate(zip(axes[:2], ('x', 'y'))):
@@ -404,3 +412,32 @@ def summaries_table(summary: dict, keys: Sequence[str] | None = None) -> str:
     width = max(len(k) for k in keys)
     return '\n'.join(f'{k:<{width}}  {summary[k]:.6g}' if isinstance(summary[k], float)
                      else f'{k:<{width}}  {summary[k]}' for k in keys)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Track the paper example, print the summary as JSON and write the figure.
+
+    ``python -m bcr_hop_planner.wholebody [--out docs/img/fig6_de.png] [--dt 0.002]``
+    """
+    import argparse
+    import json
+
+    import numpy as np_
+
+    from bcr_hop_planner.config import HopGoal, HopParams, standing_start
+    from bcr_hop_planner.planner import plan_hop
+
+    parser = argparse.ArgumentParser(description='Whole-body check of the paper example.')
+    parser.add_argument('--out', default=None, help='PNG path for the Fig. 6 (D)-(E) figure')
+    parser.add_argument('--dt', type=float, default=0.002, help='IK tick period [s]')
+    args = parser.parse_args(argv)
+    plan = plan_hop(standing_start(), HopGoal(np_.array([0.05, 0.0])), HopParams())
+    trace = track_plan(plan, dt=args.dt)
+    print(json.dumps({'wholebody': wholebody_summary(trace)}, indent=2))
+    if args.out:
+        write_wholebody_figure(trace, args.out)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

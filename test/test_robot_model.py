@@ -15,7 +15,7 @@ import pytest
 from bcr_hop_planner.config import FootGeometry, standing_start
 from bcr_hop_planner.exceptions import ModelError
 from bcr_hop_planner.robot_model import (
-    default_robot, default_urdf_path, load_robot, RobotConfig, RobotModel)
+    default_robot, default_urdf_path, describe, load_robot, RobotConfig, RobotModel)
 
 LEG_JOINTS = ('hip_yaw', 'hip_roll', 'hip_pitch', 'knee', 'ankle_pitch', 'ankle_roll')
 ARM_JOINTS = ('shoulder_pitch', 'shoulder_roll', 'arm_yaw', 'elbow')
@@ -85,6 +85,10 @@ def test_shipped_robot_mass_height_and_upright_com_match_ut_mu2(robot):
         top = max(top, float((placement.rotation @ corners.T)[2].max()
                              + placement.translation[2]))
     assert top == pytest.approx(0.54, abs=0.005)
+    specs = describe(robot)
+    assert specs['height_upright_m'] == pytest.approx(top, abs=1e-12)
+    assert specs['mass_kg'] == pytest.approx(robot.mass)
+    assert specs['com_upright_m'][2] == pytest.approx(robot.com_position(q)[2])
 
 
 def test_soles_are_on_the_ground_at_plus_minus_0_0485_when_upright(robot):
