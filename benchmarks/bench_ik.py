@@ -30,6 +30,7 @@ import dataclasses
 import importlib.metadata
 import math
 import time
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -108,6 +109,7 @@ def run_ours(robot, q0, samples, repeats, full):
 
 def run_pink(robot, q0, samples, repeats, com_tolerance, sole_tolerance, posture_cost):
     import pink
+    from pink.exceptions import NoSolutionFound
     from pink.limits import ConfigurationLimit
     from pink.tasks import ComTask, FrameTask, PostureTask
 
@@ -115,6 +117,7 @@ def run_pink(robot, q0, samples, repeats, com_tolerance, sole_tolerance, posture
     left = model.frames[robot.left_sole_frame_id].name
     right = model.frames[robot.right_sole_frame_id].name
     times, iterations, worst = [], [], [0.0, 0.0]
+    failures = 0
     for repeat in range(repeats):
         configuration = pink.Configuration(model, model.createData(), np.array(q0))
         com_task = ComTask(cost=1.0)
@@ -135,9 +138,13 @@ def run_pink(robot, q0, samples, repeats, com_tolerance, sole_tolerance, posture
             count = 0
             while count < 10:
                 count += 1
-                velocity = pink.solve_ik(configuration, tasks, DT, solver='osqp',
-                                         limits=limits, eps_abs=1e-10, eps_rel=1e-10,
-                                         polish=True, verbose=False)
+                try:
+                    velocity = pink.solve_ik(configuration, tasks, DT, solver='osqp',
+                                             limits=limits, eps_abs=1e-9, eps_rel=1e-9,
+                                             max_iter=20000, polish=False, verbose=False)
+                except NoSolutionFound:
+                    failures += 1
+                    break
                 configuration.integrate_inplace(velocity, DT)
                 com_error = np.linalg.norm(com_task.compute_error(configuration))
                 sole_error = max(np.abs(left_task.compute_error(configuration)).max(),
@@ -149,6 +156,8 @@ def run_pink(robot, q0, samples, repeats, com_tolerance, sole_tolerance, posture
             if repeat == 0:
                 com, sole = errors(robot, configuration.q, sample)
                 worst = [max(worst[0], com), max(worst[1], sole)]
+    if failures:
+        print(f'pink: {failures} QP solves failed (NoSolutionFound) out of {len(times)} ticks')
     return np.array(times), float(np.mean(iterations)), worst
 
 
@@ -175,6 +184,7 @@ def main() -> int:
                         help='cost of pink PostureTask (lower: more accurate, less regular)')
     parser.add_argument('--robots', default='ut_mu2,talos', help='comma-separated subset')
     args = parser.parse_args()
+    warnings.filterwarnings('ignore', module='qpsolvers')
     weights = IkWeights()
     robots = [('ut_mu2', default_robot(), paper_samples()),
               ('talos', load_robot(talos_urdf_path(), config=TALOS_CONFIG), talos_samples())]
