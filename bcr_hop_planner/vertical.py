@@ -224,8 +224,8 @@ def plan_vertical(z0: float, vz0: float, az0: float, params: HopParams,
     grid1 = np.arange(_N_CHECK + 1) * (h1 / _N_CHECK)
     grid3 = np.arange(_N_CHECK + 1) * (h3 / _N_CHECK)
     if params.vertical_mode == 'paper':
-        u1 = _poly_grid(c1, grid1, 2) + g
-        u3 = _poly_grid(c3, grid3, 2) + g
+        u1 = _poly_grid(c1, np.arange(_N_VERIFY + 1) * (h1 / _N_VERIFY), 2) + g
+        u3 = _poly_grid(c3, np.arange(_N_VERIFY + 1) * (h3 / _N_VERIFY), 2) + g
     min_height = min(float(np.min(_poly_grid(c1, grid1, 0))) - ground_takeoff,
                      float(np.min(_poly_grid(c3, grid3, 0))) - ground_landing)
     if min_height <= 0.0:
@@ -242,70 +242,82 @@ def plan_vertical(z0: float, vz0: float, az0: float, params: HopParams,
 
 
 @functools.lru_cache(maxsize=64)
-def _bump_basis(h: float, n: int, degree: int) -> tuple[tuple[np.ndarray, ...], np.ndarray,
-                                                        np.ndarray]:
-    """Bump polynomials b_j(s) = s^3 (h - s)^3 (s/h)^j / h^6, their z'' on the grid, pinv."""
+def _bump_basis(h: float, n: int, degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bumps b_j(s) = s^3 (h - s)^3 (s/h)^j / h^6 on [0, h] and their z'' on an n-grid.
+
+    Returns:
+        (coefficients (degree, 6 + degree), z'' on the grid (n + 1, degree), its pinv).
+    """
     s = np.arange(n + 1) * (h / n)
     base = np.polynomial.polynomial.polypow([h, -1.0], 3)
     base = np.polynomial.polynomial.polymul([0.0, 0.0, 0.0, 1.0], base)
-    basis = tuple(np.polynomial.polynomial.polymul(base, [0.0] * j + [1.0 / h ** (6 + j)])
-                  for j in range(degree))
-    phi = np.stack([_poly_grid(b, s, 2) for b in basis], axis=1)
-    phi.setflags(write=False)
+    coeffs = np.zeros((degree, 6 + degree))
+    for j in range(degree):
+        b = np.polynomial.polynomial.polymul(base, [0.0] * j + [1.0 / h ** (6 + j)])
+        coeffs[j, :b.size] = b
+    phi = np.stack([_poly_grid(coeffs[j], s, 2) for j in range(degree)], axis=1)
     pinv = np.linalg.pinv(phi)
-    pinv.setflags(write=False)
-    return basis, phi, pinv
+    for array in (coeffs, phi, pinv):
+        array.setflags(write=False)
+    return coeffs, phi, pinv
+
+
+def _phase_bound(s: np.ndarray, h: float, params: HopParams, takeoff: bool,
+                 u0: float) -> np.ndarray:
+    """:func:`force_lower_bound` on local times s in [0, h] of one support phase."""
+    m = params.fz_margin
+    window = params.fz_window * h
+    if takeoff:
+        bound = np.minimum(m, (m / window) * (h - s))
+        return np.minimum(bound, max(u0, 0.0) + (m / window) * s)
+    return np.minimum(m, (m / window) * s)
 
 
 def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: HopParams,
                    u0: float) -> tuple[tuple[float, ...], np.ndarray]:
-    """Return (coeffs, u on the check grid) of the flattest profile meeting the force bound.
+    """Return (coeffs, u on the verification grid) of the flattest profile meeting the bound.
 
     ``coeffs`` is the quintic meeting the six boundary values; the bumps (which leave them
     untouched) are chosen to make u = z'' + g as constant as possible (least squares on the
-    grid), which keeps w^2(t) close to the constant omega of the BCR closed form; if that
-    violates the bound, a QP (OSQP) with the same objective and the bound as constraints.
+    grid), which keeps w^2(t) close to the constant omega of the BCR closed form. The bound is
+    verified on a grid of ``_N_VERIFY`` intervals; if it fails, a QP (OSQP) with the same
+    objective and the bound sampled on every 5th point (plus a growing safety) is solved.
 
     Raises:
         InfeasibleGoal: No profile of this family meets the force bound.
     """
     g = params.gravity
-    s = np.arange(_N_CHECK + 1) * (h / _N_CHECK)
-    bound = force_lower_bound(s + t_start, params, u0)
-    s_fine = np.arange(_N_VERIFY + 1) * (h / _N_VERIFY)
-    bound_fine = force_lower_bound(s_fine + t_start, params, u0)
-    c = np.array(coeffs)
-    u_q = _poly_grid(c, s, 2) + g
-    basis, phi, pinv = _bump_basis(h, _N_CHECK, _BUMP_DEGREE)
+    takeoff = t_start == 0.0
+    s = np.arange(_N_VERIFY + 1) * (h / _N_VERIFY)
+    bound = _phase_bound(s, h, params, takeoff, u0)
+    c = np.zeros(6 + _BUMP_DEGREE)
+    c[:len(coeffs)] = coeffs
+    u_q = _poly_grid(coeffs, s, 2) + g
+    basis, phi, pinv = _bump_basis(h, _N_VERIFY, _BUMP_DEGREE)
     dev = u_q - float(np.mean(u_q))
-
-    def assemble(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        new = c.copy()
-        for dj, b in zip(d, basis):
-            new = np.polynomial.polynomial.polyadd(new, dj * b)
-        return new, _poly_grid(new, s_fine, 2) + g
-
     d = -(pinv @ dev)
-    new, u = assemble(d)
+    u = u_q + phi @ d
     tol = 1e-9
-    # sampled safety on the bound, vanishing where the bound does (at T1/T2); grows if the
-    # fine-grid verification still finds a dip between the QP's samples
-    relative = np.clip(bound / max(params.fz_margin, 1e-9), 0.0, 1.0)
-    free = np.max(np.abs(phi), axis=1) > 1e-9  # the bump cannot change u at the end points
-    for safety in (0.0, 0.01, 0.05, 0.2):
-        if safety > 0.0:
-            rhs = bound - u_q + safety * max(params.fz_margin, 0.1) * relative
-            d = _bump_qp(phi[free], rhs[free], phi.T @ phi, phi.T @ dev)
-            if d is None:
-                break
-            new, u = assemble(d)
-        if np.all(u >= bound_fine - tol):
-            u_grid = _poly_grid(new, s, 2) + g
-            return tuple(float(v) for v in new), u_grid
+    if np.all(u >= bound - tol):
+        return tuple((c + d @ basis).tolist()), u
+    # QP with the bound sampled on every few points plus a safety that vanishes where the bound
+    # does (at T1/T2) and grows while the fine-grid verification still finds a dip
+    sub = slice(None, None, _N_VERIFY // _N_CHECK)
+    relative = np.clip(bound[sub] / max(params.fz_margin, 1e-9), 0.0, 1.0)
+    phi_sub = phi[sub]
+    free = np.max(np.abs(phi_sub), axis=1) > 1e-9  # the bump cannot change u at the ends
+    for safety in (0.01, 0.05, 0.2):
+        rhs = bound[sub] - u_q[sub] + safety * max(params.fz_margin, 0.1) * relative
+        d = _bump_qp(phi_sub[free], rhs[free], phi_sub.T @ phi_sub, phi_sub.T @ dev[sub])
+        if d is None:
+            break
+        u = u_q + phi @ d
+        if np.all(u >= bound - tol):
+            return tuple((c + d @ basis).tolist()), u
     if d is None:
-        u = _poly_grid(c, s_fine, 2) + g
-    violation = float(np.max(bound_fine - u))
-    phase = 'take-off' if t_start == 0.0 else 'landing'
+        u = u_q
+    violation = float(np.max(bound - u))
+    phase = 'take-off' if takeoff else 'landing'
     raise InfeasibleGoal(
         f"no vertical profile keeps z'' + g >= the force bound in the {phase} support phase "
         f'(fz_margin={params.fz_margin} m/s^2, fz_window={params.fz_window}): violated by '

@@ -1,0 +1,82 @@
+"""Benchmark: plan one hop end to end (vertical, x, y, RKG, correction), and HopPlan.sample.
+
+Run: ``.venv/bin/python benchmarks/bench_plan.py [--n 1000]``. Prints the median and p99 of
+1000 plans per variant, side by side, with ratios to the default variant, then the cost of
+``HopPlan.sample(t)`` (which the node calls at 1 kHz). Goal: default plan median <= 1 ms,
+sample < 50 us.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import time
+
+import numpy as np
+
+from bcr_hop_planner.config import ComState, HopGoal, HopParams, StartState, standing_start
+from bcr_hop_planner.planner import plan_hop
+
+
+def _time_calls(fn, n: int) -> np.ndarray:
+    fn()  # warm up (OSQP setup, caches)
+    out = np.empty(n)
+    gc.disable()
+    try:
+        for k in range(n):
+            t0 = time.perf_counter_ns()
+            fn()
+            out[k] = time.perf_counter_ns() - t0
+    finally:
+        gc.enable()
+    return out * 1e-6  # [ms]
+
+
+def main() -> None:
+    """Run every variant and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--n', type=int, default=1000, help='plans per variant (default 1000)')
+    args = parser.parse_args()
+    start = standing_start()
+    goal = HopGoal(np.array([0.05, 0.0]))
+    base = standing_start()
+    moving = StartState(ComState(base.com.position_in_world + [0.005, -0.003, 0.0],
+                                 np.array([0.05, -0.03, 0.02])), base.left_foot,
+                        base.right_foot)
+    qp_goal = HopGoal(np.array([0.067, 0.03]))  # the exact correction leaves the feet
+    variants = [
+        ('default (constrained, correction)', lambda: plan_hop(start, goal)),
+        ('closed form, correction', lambda: plan_hop(start, goal,
+                                                     HopParams(zmp_mode='closed_form'))),
+        ('constrained, no correction', lambda: plan_hop(start, goal,
+                                                        HopParams(landing_correction=False))),
+        ('closed form, no correction', lambda: plan_hop(
+            start, goal, HopParams(zmp_mode='closed_form', landing_correction=False))),
+        ('constrained, OSQP forced', lambda: plan_hop(start, goal, force_qp=True)),
+        ('constrained, correction QP active', lambda: plan_hop(start, qp_goal)),
+        ('moving start (default)', lambda: plan_hop(moving, goal)),
+        ('paper mode', lambda: plan_hop(start, goal, HopParams(vertical_mode='paper',
+                                                               zmp_mode='closed_form'))),
+    ]
+    print(f'plan_hop, {args.n} plans per variant, times in ms')
+    print(f'{"variant":38s} {"median":>8s} {"p99":>8s} {"ratio":>7s}')
+    reference = None
+    for name, fn in variants:
+        times = _time_calls(fn, args.n)
+        median = float(np.median(times))
+        reference = reference or median
+        print(f'{name:38s} {median:8.3f} {float(np.percentile(times, 99)):8.3f} '
+              f'{median / reference:7.2f}')
+    plan = plan_hop(start, goal)
+    t_grid = np.random.default_rng(0).uniform(0.0, 0.55, 20000)
+    index = iter(range(10 ** 9))
+
+    def one_sample():
+        plan.sample(float(t_grid[next(index) % t_grid.size]))
+    times = _time_calls(one_sample, 20000) * 1e3
+    print(f'\nHopPlan.sample(t), 20000 random t in [0, 0.55] s: median '
+          f'{float(np.median(times)):.1f} us, p99 {float(np.percentile(times, 99)):.1f} us')
+
+
+if __name__ == '__main__':
+    main()
