@@ -9,6 +9,10 @@ Run ``python tools/make_ut_mu2_urdf.py`` from the repository root to regenerate 
 Geometry (standing, all joints at 0, sole plane at z = 0):
     sole centre z = 0, ankle axes z = 0.04, knee z = 0.16, hip axes z = 0.28, pelvis z = 0.30,
     shoulders z = 0.44, head top z = 0.54; soles at y = +-0.0485, sole box 0.10 x 0.055.
+
+Velocity limits of the sagittal leg joints (24 rad/s) and elbows (16 rad/s) cover the peaks the
+paper's hop needs (hip pitch 20, knee 15, ankle pitch 10, elbow 12 rad/s, measured by
+``python -m bcr_hop_planner.wholebody``); efforts are small-servo values (3-12 N m).
 """
 
 from __future__ import annotations
@@ -109,15 +113,15 @@ def build() -> str:
         parts.append(_link(f'{side}_hip_roll_link',
                            Solid(0.10, 'box', (0.04, 0.03, 0.03), (0, 0, 0))))
         parts.append(_joint(f'{side}_hip_pitch', f'{side}_hip_roll_link', f'{side}_thigh',
-                            (0, 0, 0), (0, 1, 0), -2.2, 0.7, 10, 10))
+                            (0, 0, 0), (0, 1, 0), -2.2, 0.7, 10, 24))
         parts.append(_link(f'{side}_thigh',
                            Solid(0.55, 'box', (0.045, 0.045, THIGH), (0, 0, -THIGH / 2))))
         parts.append(_joint(f'{side}_knee', f'{side}_thigh', f'{side}_shank',
-                            (0, 0, -THIGH), (0, 1, 0), 0.0, 2.5, 12, 12))
+                            (0, 0, -THIGH), (0, 1, 0), 0.0, 2.5, 12, 24))
         parts.append(_link(f'{side}_shank',
                            Solid(0.40, 'box', (0.04, 0.04, SHANK), (0, 0, -SHANK / 2))))
         parts.append(_joint(f'{side}_ankle_pitch', f'{side}_shank', f'{side}_ankle_pitch_link',
-                            (0, 0, -SHANK), (0, 1, 0), -1.2, 1.2, 10, 10))
+                            (0, 0, -SHANK), (0, 1, 0), -1.2, 1.2, 10, 24))
         parts.append(_link(f'{side}_ankle_pitch_link',
                            Solid(0.06, 'box', (0.03, 0.03, 0.02), (0, 0, 0))))
         parts.append(_joint(f'{side}_ankle_roll', f'{side}_ankle_pitch_link', f'{side}_foot',
@@ -148,7 +152,7 @@ def build() -> str:
         parts.append(_link(f'{side}_arm_yaw_link',
                            Solid(0.04, 'box', (0.025, 0.025, 0.02), (0, 0, 0))))
         parts.append(_joint(f'{side}_elbow', f'{side}_arm_yaw_link', f'{side}_forearm',
-                            (0, 0, 0), (0, 1, 0), -2.3, 0.0, 3, 10))
+                            (0, 0, 0), (0, 1, 0), -2.3, 0.0, 3, 16))
         parts.append(_link(f'{side}_forearm',
                            Solid(0.10, 'cylinder', (0.013, 0.08), (0, 0, -0.04))))
     parts.append('</robot>\n')

@@ -114,7 +114,7 @@
     <child link="l_thigh"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.2" upper="0.7" effort="10" velocity="10"/>
+    <limit lower="-2.2" upper="0.7" effort="10" velocity="24"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="l_thigh">
@@ -138,7 +138,7 @@
     <child link="l_shank"/>
     <origin xyz="0 0 -0.12" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="0" upper="2.5" effort="12" velocity="12"/>
+    <limit lower="0" upper="2.5" effort="12" velocity="24"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="l_shank">
@@ -162,7 +162,7 @@
     <child link="l_ankle_pitch_link"/>
     <origin xyz="0 0 -0.12" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.2" upper="1.2" effort="10" velocity="10"/>
+    <limit lower="-1.2" upper="1.2" effort="10" velocity="24"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="l_ankle_pitch_link">
@@ -285,7 +285,7 @@
     <child link="r_thigh"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.2" upper="0.7" effort="10" velocity="10"/>
+    <limit lower="-2.2" upper="0.7" effort="10" velocity="24"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="r_thigh">
@@ -309,7 +309,7 @@
     <child link="r_shank"/>
     <origin xyz="0 0 -0.12" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="0" upper="2.5" effort="12" velocity="12"/>
+    <limit lower="0" upper="2.5" effort="12" velocity="24"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="r_shank">
@@ -333,7 +333,7 @@
     <child link="r_ankle_pitch_link"/>
     <origin xyz="0 0 -0.12" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.2" upper="1.2" effort="10" velocity="10"/>
+    <limit lower="-1.2" upper="1.2" effort="10" velocity="24"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="r_ankle_pitch_link">
@@ -480,7 +480,7 @@
     <child link="l_forearm"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.3" upper="0" effort="3" velocity="10"/>
+    <limit lower="-2.3" upper="0" effort="3" velocity="16"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="l_forearm">
@@ -576,7 +576,7 @@
     <child link="r_forearm"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.3" upper="0" effort="3" velocity="10"/>
+    <limit lower="-2.3" upper="0" effort="3" velocity="16"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="r_forearm">
