@@ -43,6 +43,19 @@ MAX_TILT_DEG = 20.0
 MAX_LANDING_ERROR = 0.010
 MIN_FLIGHT_FRACTION = 0.5     # a "real" flight lasts at least half the planned one
 FALL_TILT_DEG = 45.0
+EDGE_MARGIN = 0.001           # a CoP closer than this to the support edge counts as "at the edge"
+DEMO_STEP = 0.04              # hop length of the demo sequence in simulation [m]
+
+
+def sim_ik_weights():
+    """IK weights used in simulation: a slow trunk-attitude recovery, strong momentum task.
+
+    With the IK's defaults the reference snaps the trunk back upright within a few ticks after
+    landing, which asks the ground for a pitch moment of hundreds of N m; the robot then tips
+    over a sole edge. These weights spread the recovery over the landing phase.
+    """
+    from bcr_hop_planner.ik import IkWeights
+    return IkWeights(trunk_attitude=0.01, angular_momentum=10.0)
 
 
 @dataclass(frozen=True)
@@ -68,6 +81,8 @@ class HopMetrics:
         fell: Tilt beyond 45 deg or COM below half its start height.
         min_zmp_margin: Smallest CoP margin inside the support polygon [m] (negative: outside);
             NaN if no support tick had enough force.
+        zmp_edge_fraction: Fraction of those support ticks with the CoP within 1 mm of the
+            support polygon's edge (the sole starts to tip there) [-].
         com_end_error: Horizontal distance measured COM - planned COM at the hop end [m].
         max_joint_error: Largest joint tracking error target - measured [rad].
         max_torque_ratio: Largest |actuator torque| / URDF effort limit over the joints [-].
@@ -93,6 +108,7 @@ class HopMetrics:
     non_sole_geoms: tuple[str, ...]
     fell: bool
     min_zmp_margin: float
+    zmp_edge_fraction: float
     com_end_error: float
     max_joint_error: float
     max_torque_ratio: float
@@ -176,6 +192,8 @@ class SimResult:
         pushes: The pushes applied, with the measured COM velocity right after each (m/s).
         frames_qpos: MuJoCo qpos snapshots at ``frame_rate_hz`` (for rendering), (N, nq).
         frame_rate_hz: Rate of ``frames_qpos`` [Hz].
+        timing: Wall-clock timing measured by a driver that may read a clock (the ROS one),
+            e.g. ``lockstep_wall_s``; empty here.
     """
 
     hops: tuple[HopMetrics, ...]
@@ -185,6 +203,7 @@ class SimResult:
     pushes: tuple[dict, ...] = ()
     frames_qpos: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     frame_rate_hz: float = 0.0
+    timing: dict = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -200,23 +219,28 @@ class SimResult:
             'pushes': list(self.pushes),
             'sim_time': self.sim_time,
             'control_ticks': self.control_ticks,
+            'timing': dict(self.timing),
         }
 
 
-def demo_goals(feet: FootGeometry = FootGeometry()) -> list[tuple[str, HopGoal]]:
+def demo_goals(step: float = DEMO_STEP, turn: float = 0.3) -> list[tuple[str, HopGoal]]:
     """The demo sequence: forward, backward, lateral, diagonal, turn, turn back, in place.
 
     Goals are absolute landing midpoints in the world, starting from the origin.
+
+    Args:
+        step: Hop length of the translating hops [m] (the diagonal one moves step in x and
+            -step in y).
+        turn: Yaw change of the turning hop [rad].
     """
-    del feet  # same goals whatever the sole size; kept for a uniform signature
     moves = [
-        ('forward', 0.05, 0.0, 0.0),
+        ('forward', step, 0.0, 0.0),
         ('backward', 0.0, 0.0, 0.0),
-        ('lateral', 0.0, 0.04, 0.0),
-        ('diagonal', 0.04, 0.0, 0.0),
-        ('turn', 0.04, 0.0, 0.3),
-        ('turn back', 0.04, 0.0, 0.0),
-        ('in place', 0.04, 0.0, 0.0),
+        ('lateral', 0.0, step, 0.0),
+        ('diagonal', step, 0.0, 0.0),
+        ('turn', step, 0.0, turn),
+        ('turn back', step, 0.0, 0.0),
+        ('in place', step, 0.0, 0.0),
     ]
     return [(name, HopGoal(np.array([x, y]), yaw=yaw)) for name, x, y, yaw in moves]
 
@@ -259,6 +283,8 @@ class HopMonitor:
         self.max_tilt = 0.0
         self.non_sole: set[str] = set()
         self.min_margin = math.inf
+        self.support_ticks = 0
+        self.edge_ticks = 0
         self.max_joint_error = 0.0
         self.max_torque_ratio = 0.0
         self.min_com_z = math.inf
@@ -301,8 +327,10 @@ class HopMonitor:
                 corners.append(sim.sole_corners(data, sim.sole_geom_ids[1]))
             polygon = support_polygon(np.vstack(corners))
             if len(polygon) >= 3:
-                self.min_margin = min(self.min_margin,
-                                      polygon_margin(contacts.cop_in_world, polygon))
+                margin = polygon_margin(contacts.cop_in_world, polygon)
+                self.min_margin = min(self.min_margin, margin)
+                self.support_ticks += 1
+                self.edge_ticks += int(margin < EDGE_MARGIN)
         joints = sim.joint_positions(data)
         self.max_joint_error = max(self.max_joint_error,
                                    float(np.max(np.abs(joint_targets - joints))))
@@ -347,6 +375,8 @@ class HopMonitor:
             non_sole_contact=bool(self.non_sole), non_sole_geoms=tuple(sorted(self.non_sole)),
             fell=fell,
             min_zmp_margin=self.min_margin if math.isfinite(self.min_margin) else math.nan,
+            zmp_edge_fraction=self.edge_ticks / self.support_ticks if self.support_ticks
+            else math.nan,
             com_end_error=com_end_error, max_joint_error=self.max_joint_error,
             max_torque_ratio=self.max_torque_ratio, start_com_velocity=self.com_velocity,
             plan_error=self.plan_error)
@@ -367,7 +397,8 @@ class ClosedLoopSim:
     def __init__(self, params: HopParams = HopParams(), feet: FootGeometry = FootGeometry(),
                  sim_config: SimConfig = SimConfig(), robot=None, ik_weights=None,
                  frame_rate_hz: float = 0.0,
-                 on_frame: Optional[Callable[[mujoco.MjData], None]] = None):
+                 on_frame: Optional[Callable[[mujoco.MjData], None]] = None,
+                 resync: bool = False):
         """Build the robot, stand it on the floor at the origin and settle it.
 
         Args:
@@ -375,11 +406,14 @@ class ClosedLoopSim:
             feet: Sole geometry.
             sim_config: Physics and actuator settings.
             robot: A RobotModel; default: the shipped robot.
-            ik_weights: IkWeights; default: the IK's defaults.
+            ik_weights: IkWeights; default: :func:`sim_ik_weights`.
             frame_rate_hz: Keep a qpos snapshot at this rate (0: none) [Hz].
             on_frame: Called with the data at each snapshot (e.g. a renderer).
+            resync: Re-seed the IK with the measured configuration at each hop start; by
+                default the IK runs on its own reference throughout (as the ROS node does)
+                and only the plan starts from the measured COM state and soles.
         """
-        from bcr_hop_planner.ik import IkWeights, WeightedIk
+        from bcr_hop_planner.ik import WeightedIk
         from bcr_hop_planner.robot_model import default_robot
 
         if sim_config.gravity != params.gravity:
@@ -395,7 +429,7 @@ class ClosedLoopSim:
         self.sim = sim
         self.params = params
         self.feet = feet
-        self.ik = WeightedIk(robot, IkWeights() if ik_weights is None else ik_weights)
+        self.ik = WeightedIk(robot, sim_ik_weights() if ik_weights is None else ik_weights)
         self.data = sim.make_data(q)
         self.monitor = HopMonitor(sim)
         self.feedforward = InverseDynamicsFeedForward(
@@ -404,6 +438,7 @@ class ClosedLoopSim:
         self.q_reference = np.array(q)
         self.ticks = 0
         self.frame_rate_hz = float(frame_rate_hz)
+        self.resync = bool(resync)
         self.on_frame = on_frame
         self.frames: list[np.ndarray] = []
         self._next_frame_time = 0.0
@@ -462,7 +497,8 @@ class ClosedLoopSim:
         from bcr_hop_planner.planner import standing_sample
 
         start = self.measured_start()
-        self.resync_reference()
+        if self.resync:
+            self.resync_reference()
         self._force_in_world = np.zeros(3) if force_in_world is None \
             else np.asarray(force_in_world, dtype=float)
         ticks = int(round(duration / self.sim.config.control_dt))
@@ -502,11 +538,13 @@ class ClosedLoopSim:
         except BcrError as exn:
             self.monitor.begin(self.data, index, name, goal, params,
                                start.com.velocity_in_world, np.zeros(0), plan_error=str(exn))
-            self.resync_reference()
+            if self.resync:
+                self.resync_reference()
             for k in range(int(round(params.T / dt))):
                 self._track(standing_sample(start, (k + 1) * dt))
             return self.monitor.end(self.data)
-        self.resync_reference()
+        if self.resync:
+            self.resync_reference()
         self.monitor.begin(self.data, index, name, goal, params, start.com.velocity_in_world,
                            plan.end_state.position_in_world)
         ticks = int(round(plan.duration / dt))
@@ -531,14 +569,14 @@ def run_closed_loop(goals: Optional[Sequence[tuple[str, HopGoal]]] = None,
         pushes: Trunk pushes, each just before the hop it names.
         settle_time: Standing time before the first hop [s].
         robot: RobotModel; default the shipped robot.
-        ik_weights: IkWeights; default the IK's.
+        ik_weights: IkWeights; default :func:`sim_ik_weights`.
         frame_rate_hz: Keep qpos snapshots at this rate for rendering (0: none) [Hz].
         on_frame: Called with the MuJoCo data at each snapshot.
 
     Returns:
         The per-hop metrics and the acceptance verdict.
     """
-    goals = demo_goals(feet) if goals is None else list(goals)
+    goals = demo_goals() if goals is None else list(goals)
     push_by_hop = {}
     for spec in pushes:
         if not 0 <= spec.hop_index < len(goals):

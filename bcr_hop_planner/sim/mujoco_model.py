@@ -52,8 +52,8 @@ class SimConfig:
         kd: Velocity gain of every joint actuator [N m s/rad].
         armature: Rotor inertia added to every actuated joint [kg m^2].
         joint_damping: Passive viscous damping of every actuated joint [N m s/rad].
-        effort_scale: Actuator torque limit = effort_scale x the URDF effort limit [-]; 0
-            disables the limit.
+        effort_scale: The total actuator torque of a joint is clamped to effort_scale x its
+            URDF effort limit [-]; 0 disables the limit.
         friction: Sliding friction coefficient sole/floor [-].
         torsional_friction: Torsional friction of the sole contacts [m].
         sole_thickness: Height of each sole box above the sole plane [m].
@@ -69,11 +69,11 @@ class SimConfig:
 
     control_rate_hz: float = 500.0
     substeps: int = 4
-    kp: float = 120.0
-    kd: float = 1.5
+    kp: float = 600.0
+    kd: float = 6.0
     armature: float = 0.005
     joint_damping: float = 0.05
-    effort_scale: float = 0.0
+    effort_scale: float = 1.0
     friction: float = 1.0
     torsional_friction: float = 0.005
     sole_thickness: float = 0.01
@@ -81,8 +81,8 @@ class SimConfig:
     contact_dampratio: float = 1.0
     gravity: float = 9.8
     feedforward: bool = True
-    ankle_kp: float = 0.0
-    ankle_kd: float = 0.0
+    ankle_kp: float = 150.0
+    ankle_kd: float = 3.75
 
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
@@ -191,6 +191,8 @@ class SimModel:
             spec = mujoco.MjSpec.from_string(urdf_xml)
         except Exception as exn:  # mujoco raises ValueError with the parser's message
             raise ModelError(f'MuJoCo cannot compile the URDF: {exn}') from exn
+        spec.compiler.discardvisual = False   # keep the floor's textures (the URDF's visual
+        # elements are already dropped by the parser; the collision boxes are drawn instead)
         spec.option.timestep = config.timestep
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         spec.option.gravity = [0.0, 0.0, -config.gravity]
@@ -200,9 +202,17 @@ class SimModel:
         if root is None:
             raise ModelError('the URDF has no link that MuJoCo turns into a body')
         root.add_freejoint(name='floating_base')
+        spec.add_texture(name='grid', type=mujoco.mjtTexture.mjTEXTURE_2D,
+                         builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
+                         rgb1=[0.82, 0.84, 0.86], rgb2=[0.62, 0.66, 0.7])
+        spec.add_texture(name='sky', type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                         builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=64, height=64,
+                         rgb1=[0.75, 0.85, 0.95], rgb2=[0.95, 0.95, 0.95])
+        material = spec.add_material(name='grid', texrepeat=[20.0, 20.0])
+        material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = 'grid'
         floor = spec.worldbody.add_geom(
-            name=FLOOR_NAME, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5.0, 5.0, 0.1],
-            rgba=[0.55, 0.6, 0.65, 1.0])
+            name=FLOOR_NAME, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.1],
+            material='grid')
         floor.contype, floor.conaffinity = _FLOOR_CONTYPE, _FLOOR_CONAFFINITY
         floor.friction = [config.friction, config.torsional_friction, 1e-4]
         spec.worldbody.add_light(pos=[0.0, 0.0, 3.0], dir=[0.0, 0.0, -1.0],
@@ -264,6 +274,8 @@ class SimModel:
                 limit = config.effort_scale * efforts[index]
                 joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
                 joint.actfrcrange = [-limit, limit]
+            else:  # MuJoCo's URDF import sets the URDF effort as the range: lift it
+                joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
             act = spec.add_actuator(name=f'{name}_position', target=name,
                                     trntype=mujoco.mjtTrn.mjTRN_JOINT)
             act.set_to_position(kp=kp)

@@ -19,16 +19,18 @@ from bcr_hop_planner.sim.mujoco_model import SimModel
 
 
 def render_frames(sim: SimModel, frames_qpos: np.ndarray, width: int = 320,
-                  height: int = 240, distance: float = 1.1, azimuth: float = 135.0,
-                  elevation: float = -15.0) -> list[np.ndarray]:
+                  height: int = 240, distance: float = 0.9, azimuth: float = 150.0,
+                  elevation: float = -12.0) -> list[np.ndarray]:
     """Render each qpos snapshot with a camera that follows the COM horizontally.
 
     Args:
         sim: The simulated robot.
         frames_qpos: (N, nq) MuJoCo qpos snapshots.
-        width / height: Image size [px].
+        width: Image width [px].
+        height: Image height [px].
         distance: Camera distance to the COM [m].
-        azimuth / elevation: Camera angles [deg].
+        azimuth: Camera azimuth [deg].
+        elevation: Camera elevation [deg].
 
     Returns:
         N RGB images, (height, width, 3) uint8.
@@ -53,7 +55,7 @@ def render_frames(sim: SimModel, frames_qpos: np.ndarray, width: int = 320,
             data.qpos[:] = qpos
             mujoco.mj_forward(sim.model, data)
             com = data.subtree_com[sim.root_body_id]
-            camera.lookat[:] = [com[0], com[1], 0.2]
+            camera.lookat[:] = [com[0], com[1], 0.18]
             renderer.update_scene(data, camera)
             images.append(renderer.render().copy())
     finally:

@@ -1,4 +1,4 @@
-"""Joint-level tracking of a whole-body reference: PD targets plus inverse-dynamics torques.
+r"""Joint-level tracking of a whole-body reference: PD targets plus inverse-dynamics torques.
 
 The reference is the stream of full configurations ``q`` (floating base included) that the
 IK produces at the controller rate, in-process or received from the ROS node
@@ -6,7 +6,7 @@ IK produces at the controller rate, in-process or received from the ROS node
 stream; which soles support the robot is read from the reference itself (a sole whose frame is
 within ``contact_height`` of the ground in ``q``). The feed-forward torque is
 
-.. math:: \\tau = \\mathrm{rnea}(q, v, a) - J_c^T f_c + (I_a a + d\\,v)_{joints},
+.. math:: \tau = \mathrm{rnea}(q, v, a) - J_c^T f_c + (I_a a + d\,v)_{joints},
 
 where the contact wrenches ``f_c`` (6 per supporting sole, world-aligned at the sole) are the
 least-squares solution of the floating-base rows (the wrench the ground must supply for the

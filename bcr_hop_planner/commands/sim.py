@@ -1,0 +1,137 @@
+"""``bcr-hop sim``: the shipped robot hops in MuJoCo, every hop planned from the measured state.
+
+By default the ROS planner node runs in this process (its own executor thread, sim-time
+lockstep on ``/clock``): the simulator publishes ``/clock`` and its COM estimate on
+``com_state``, sends the goals on ``hop_goal`` and tracks the node's ``joint_states``. With
+``--no-ros`` the same physics runs with the planner and the IK called directly.
+
+Prints the per-hop table (or, with ``--json``, an object with a ``hops`` list in SI units) and
+exits 0 when every hop met the acceptance criteria of issue 7, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+HELP = 'hop the shipped robot in MuJoCo (closed loop; ROS node in the middle unless --no-ros)'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the command-line options."""
+    parser.add_argument('--json', action='store_true', help='print the result as JSON')
+    parser.add_argument('--hops', type=int, default=0,
+                        help='number of hops of the demo sequence to run (default: all 7)')
+    parser.add_argument('--step', type=float, default=None,
+                        help='hop length of the demo sequence [m] (default 0.04)')
+    parser.add_argument('--push', action='store_true',
+                        help='push the trunk (0.1 m/s sideways) before the last hop')
+    parser.add_argument('--render', metavar='PATH', default=None,
+                        help='write an animated GIF (MUJOCO_GL=egl offscreen) to PATH')
+    parser.add_argument('--no-ros', action='store_true',
+                        help='call the planner and the IK directly instead of the ROS node')
+    parser.add_argument('--timeout', type=float, default=120.0,
+                        help='ROS mode: wall-clock budget for the whole run [s]')
+    parser.add_argument('--clock-step', type=int, default=5,
+                        help='ROS mode: control ticks per /clock step (1: per-tick lockstep)')
+
+
+def _goals(args):
+    from bcr_hop_planner.exceptions import ConfigError
+    from bcr_hop_planner.sim.closed_loop import DEMO_STEP, demo_goals
+
+    step = DEMO_STEP if args.step is None else args.step
+    if not math.isfinite(step) or abs(step) > 0.1:
+        raise ConfigError(f'--step must be a length in [-0.1, 0.1] m, got {step=}')
+    goals = demo_goals(step)
+    if args.hops < 0:
+        raise ConfigError(f'--hops must be >= 0, got {args.hops=}')
+    if args.hops:
+        while len(goals) < args.hops:  # longer sequences: repeat the pattern from where it is
+            base = demo_goals(step)
+            offset = goals[-1][1].landing_midpoint_in_world
+            from bcr_hop_planner.config import HopGoal
+            for name, goal in base:
+                goals.append((name, HopGoal(goal.landing_midpoint_in_world + offset,
+                                            yaw=goal.yaw)))
+        goals = goals[:args.hops]
+    return goals
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the simulation; print the table or JSON; 0 if every hop passed."""
+    if args.render:
+        os.environ.setdefault('MUJOCO_GL', 'egl')
+    from bcr_hop_planner.sim.closed_loop import PushSpec, format_table
+
+    goals = _goals(args)
+    pushes = [PushSpec(len(goals) - 1, (0.0, 0.1, 0.0))] if args.push else []
+    frame_rate = 100.0 if args.render else 0.0
+    wall_start = time.perf_counter()   # wall time only to report the real-time factor
+    if args.no_ros:
+        from bcr_hop_planner.sim.closed_loop import run_closed_loop
+        result = run_closed_loop(goals, pushes=pushes, frame_rate_hz=frame_rate)
+        mode = 'in-process planner + IK (--no-ros)'
+    else:
+        from bcr_hop_planner.sim.ros_sim import run_ros_sim
+        result = run_ros_sim(goals, pushes=pushes, frame_rate_hz=frame_rate,
+                             timeout=args.timeout, clock_step_ticks=args.clock_step)
+        mode = 'ROS planner node (sim-time lockstep on /clock)'
+    wall = time.perf_counter() - wall_start
+    out = result.as_dict()
+    out['mode'] = 'no-ros' if args.no_ros else 'ros'
+    out['wall_time'] = wall
+    out['real_time_factor'] = result.sim_time / wall if wall > 0.0 else math.nan
+    if args.render:
+        out['render'] = _render(result, args.render)
+    if args.json:
+        print(json.dumps(_finite_or_null(out), indent=1, allow_nan=False))
+    else:
+        print(f'bcr-hop sim: {mode}; {len(result.hops)} hops, {result.sim_time:.2f} s simulated '
+              f'in {wall:.2f} s wall ({out["real_time_factor"]:.1f}x real time)')
+        if result.timing:
+            print(f'lockstep loop: {result.timing["lockstep_real_time_factor"]:.2f}x real time '
+                  f'({result.timing["clock_step_ticks"]} ticks per /clock step, '
+                  f'{result.timing["node_ticks"]} node ticks)')
+        print(format_table(result.hops))
+        for push in result.pushes:
+            after = push['com_velocity_after']
+            print(f'push before hop {push["hop_index"]}: '
+                  f'dv={push["velocity_change_in_world"]} m/s -> measured COM velocity '
+                  f'({after[0]:+.3f}, {after[1]:+.3f}, {after[2]:+.3f}) m/s')
+        if args.render:
+            print(f'render: {out["render"]}')
+        print('PASS: every hop met the criteria' if result.passed else 'FAIL:')
+        for reason in result.failures:
+            print(f'  {reason}')
+    sys.stdout.flush()
+    return 0 if result.passed else 1
+
+
+def _render(result, path: str) -> dict:
+    from bcr_hop_planner.robot_model import default_robot
+    from bcr_hop_planner.sim.mujoco_model import SimModel
+    from bcr_hop_planner.sim.render import render_frames, write_gif
+
+    sim = SimModel(default_robot())
+    frames = result.frames_qpos[::1]
+    images = render_frames(sim, frames, width=240, height=180)
+    size = write_gif(images, path, fps=25.0)  # 100 Hz snapshots at 25 fps: 4x slow motion
+    return {'path': path, 'frames': len(images), 'bytes': size, 'slow_motion': 4.0}
+
+
+def _finite_or_null(value):
+    """Strict JSON: NaN and inf become null, arrays and tuples lists."""
+    if isinstance(value, dict):
+        return {key: _finite_or_null(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_null(item) for item in value]
+    if hasattr(value, 'tolist'):
+        return _finite_or_null(value.tolist())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
