@@ -20,7 +20,8 @@ Inputs are applied at the first tick with ``t_k >= header.stamp`` (zero stamp: t
 
 from __future__ import annotations
 
-from collections import deque
+import gc
+import os
 import threading
 import time
 from typing import Any, Optional
@@ -41,14 +42,14 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from bcr_hop_planner import ros_messages, ros_params
-from bcr_hop_planner.controller import HopController, plan_polylines, TickOutput
+from bcr_hop_planner.controller import HopController, PolylineSampler, TickOutput
 from bcr_hop_planner.exceptions import BcrError
 
 NS_PER_S = 1_000_000_000
 MAX_BACKLOG_S = 0.1  # wall mode: drop the backlog when this far behind [s]
 TRAJECTORY_RESEND_S = 1.0  # trajectory markers are re-sent at least this often [s]
 TRAJECTORY_POINTS = 60
-TIMING_WINDOW = 2000  # ticks kept for the tick-timing diagnostics
+TRAJECTORY_SAMPLES_PER_TICK = 3  # the markers are complete 20 ticks after a plan starts
 SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock')
 
 
@@ -85,14 +86,13 @@ class HopPlannerNode(Node):
         self._frame = config.world_frame
         self._trajectory_plan: Any = None
         self._trajectories: Optional[tuple] = None
+        self._sampler: Optional[PolylineSampler] = None
         self._markers = ros_messages.ZmpMarkers(config.world_frame, TRAJECTORY_RESEND_S)
         self._msg_joint_state = JointState()
         self._msg_com = PointStamped()
         self._msg_zmp = PointStamped()
         self._msg_base = PoseStamped()
-        self._compute_s: deque[float] = deque(maxlen=TIMING_WINDOW)
-        self._lateness_s: deque[float] = deque(maxlen=TIMING_WINDOW)
-        self._period_s: deque[float] = deque(maxlen=TIMING_WINDOW)
+        self._timing = _TimingWindow()
         self._last_start: Optional[float] = None
         self._late_ticks = 0
         self._timing_log_path = str(self.get_parameter('timing_log_path').value)
@@ -253,6 +253,16 @@ class HopPlannerNode(Node):
     # ------------------------------------------------------------------ ticks
     def _control_loop(self) -> None:
         """Wall clock: absolute-schedule control thread."""
+        priority = self.config.realtime_priority
+        if priority > 0:
+            try:  # this thread only (Linux: pid 0 = the calling thread)
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            except (AttributeError, OSError) as exn:
+                self.get_logger().warning(
+                    f'realtime_priority={priority} refused ({exn}); running the control '
+                    f'thread with the default scheduler (needs CAP_SYS_NICE or rtprio limits)')
+            else:
+                self.get_logger().info(f'control thread: SCHED_FIFO priority {priority}')
         with self._lock:
             self._t0_ns = self.get_clock().now().nanoseconds
         t0_mono = time.monotonic_ns()
@@ -294,11 +304,10 @@ class HopPlannerNode(Node):
         self.ticks += 1
         self.last_tick_stamp_ns = stamp_ns
         compute_s = time.perf_counter() - began
-        self._compute_s.append(compute_s)
-        self._lateness_s.append(lateness_s)
-        if self._last_start is not None:
-            self._period_s.append(began - self._last_start)
+        period_s = began - self._last_start if self._last_start is not None else None
         self._last_start = began
+        self._timing.add(compute_s, lateness_s,
+                         None if period_s is None else abs(period_s - 1.0 / self._rate))
         # On time: the tick's outputs are out before the next tick is due.
         if lateness_s + compute_s > 1.0 / self._rate:
             self._late_ticks += 1
@@ -325,17 +334,22 @@ class HopPlannerNode(Node):
         if out.plan is not self._trajectory_plan:
             self._trajectory_plan = out.plan
             self._trajectories = None
-            if out.plan is not None:
-                try:
-                    self._trajectories = plan_polylines(out.plan, TRAJECTORY_POINTS)
-                except Exception as exn:  # noqa: BLE001 - display only
-                    self._last_error = f'trajectory markers: {exn}'
+            self._sampler = None if out.plan is None else PolylineSampler(out.plan,
+                                                                          TRAJECTORY_POINTS)
+        if self._sampler is not None:
+            try:
+                if self._sampler.advance(TRAJECTORY_SAMPLES_PER_TICK):
+                    self._trajectories = self._sampler.result()
+                    self._sampler = None
+            except Exception as exn:  # noqa: BLE001 - display only
+                self._last_error = f'trajectory markers: {exn}'
+                self._sampler = None
         ground_z = 0.5 * (sample.transform_left_sole_to_world[2, 3]
                           + sample.transform_right_sole_to_world[2, 3])
         self.pub_markers.publish(self._markers.build(
             stamp_ns, sample.com_position_in_world, sample.zmp_in_world,
             sample.support_polygon_in_world, ground_z, self._trajectories,
-            None if out.plan is None else id(out.plan)))
+            None if self._trajectories is None else id(out.plan)))
         for rejection in out.rejections:
             self._last_rejection = f'{rejection.reason}: {rejection.message}'
             self.get_logger().warning(f'goal rejected ({rejection.reason}): '
@@ -346,27 +360,8 @@ class HopPlannerNode(Node):
             self._last_error = out.error
 
     def timing_summary(self) -> dict[str, float]:
-        """Tick compute time and lateness over the last ``TIMING_WINDOW`` ticks [us]."""
-        compute = sorted(self._compute_s)
-        late = sorted(self._lateness_s)
-        dt = 1.0 / self._rate
-        jitter = sorted(abs(period - dt) for period in self._period_s)
-        if not compute:
-            return {}
-
-        def pct(values: list[float], p: float) -> float:
-            if not values:
-                return float('nan')
-            return 1e6 * values[min(len(values) - 1, int(p * len(values)))]
-
-        return {'tick_compute_us_mean': 1e6 * sum(compute) / len(compute),
-                'tick_compute_us_p99': pct(compute, 0.99),
-                'tick_compute_us_max': 1e6 * compute[-1],
-                'tick_lateness_us_p99': pct(late, 0.99),
-                'tick_lateness_us_max': 1e6 * late[-1],
-                'tick_period_jitter_us_p50': pct(jitter, 0.5),
-                'tick_period_jitter_us_p99': pct(jitter, 0.99),
-                'tick_period_jitter_us_max': pct(jitter, 1.0)}
+        """Tick timing since the previous call (one diagnostics period) [us]; then reset."""
+        return self._timing.summary_and_reset()
 
     def _diagnostics(self, out: TickOutput, stamp_ns: int) -> DiagnosticArray:
         controller = self.controller
@@ -421,6 +416,38 @@ class HopPlannerNode(Node):
         super().destroy_node()
 
 
+class _TimingWindow:
+    """O(1)-per-tick timing statistics over one diagnostics period (wall clock only)."""
+
+    def __init__(self) -> None:
+        self._reset()
+
+    def _reset(self) -> None:
+        self.count = 0
+        self.compute_sum_s = 0.0
+        self.compute_max_s = 0.0
+        self.lateness_max_s = 0.0
+        self.jitter_max_s = 0.0
+
+    def add(self, compute_s: float, lateness_s: float, jitter_s: Optional[float]) -> None:
+        self.count += 1
+        self.compute_sum_s += compute_s
+        self.compute_max_s = max(self.compute_max_s, compute_s)
+        self.lateness_max_s = max(self.lateness_max_s, lateness_s)
+        if jitter_s is not None:
+            self.jitter_max_s = max(self.jitter_max_s, jitter_s)
+
+    def summary_and_reset(self) -> dict[str, float]:
+        if not self.count:
+            return {}
+        summary = {'tick_compute_us_mean': 1e6 * self.compute_sum_s / self.count,
+                   'tick_compute_us_max': 1e6 * self.compute_max_s,
+                   'tick_lateness_us_max': 1e6 * self.lateness_max_s,
+                   'tick_period_jitter_us_max': 1e6 * self.jitter_max_s}
+        self._reset()
+        return summary
+
+
 def main(args: Optional[list[str]] = None) -> int:
     """Run ``planner_node`` (``ros2 run bcr_hop_planner planner_node --ros-args ...``)."""
     rclpy.init(args=args)
@@ -428,6 +455,9 @@ def main(args: Optional[list[str]] = None) -> int:
     code = 0
     try:
         node = HopPlannerNode()
+        # Everything built so far lives as long as the node: keep it out of the cyclic GC,
+        # whose full collections otherwise take tens of ms (measured) and stall the ticks.
+        gc.freeze()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()

@@ -160,6 +160,9 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
               'round(control_rate_hz / diagnostics_rate_hz) ticks)', 0.1, 1000.0, True),
     ParamSpec('timing_log_path', '', '-', "benchmarks: write every tick's timing (k, lateness, "
               'compute time) as CSV to this file at shutdown; empty = off', read_only=True),
+    ParamSpec('realtime_priority', 0, '-', 'wall clock: SCHED_FIFO priority of the control '
+              'thread (1-99; needs CAP_SYS_NICE or an rtprio limit); 0 = default scheduler',
+              0, 99, True),
     ParamSpec('start.x', 0.0, 'm', 'initial feet midpoint x in the world frame',
               -1000.0, 1000.0, True),
     ParamSpec('start.y', 0.0, 'm', 'initial feet midpoint y in the world frame',
@@ -188,6 +191,7 @@ class NodeConfig:
         diagnostics_rate_hz: /diagnostics rate [Hz].
         start: Initial standing state.
         timing_log_path: Per-tick timing CSV written at shutdown ('' = off).
+        realtime_priority: SCHED_FIFO priority of the control thread (0 = off).
     """
 
     params: HopParams
@@ -199,6 +203,7 @@ class NodeConfig:
     diagnostics_rate_hz: float
     start: StartState
     timing_log_path: str = ''
+    realtime_priority: int = 0
 
     @property
     def diagnostics_every_ticks(self) -> int:
@@ -255,7 +260,7 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
                            float(merged['start.yaw']))
     return NodeConfig(params, feet, settings, int(rate), world_frame,
                       str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start,
-                      str(merged['timing_log_path']))
+                      str(merged['timing_log_path']), int(merged['realtime_priority']))
 
 
 def declare_parameters(node: Any) -> NodeConfig:

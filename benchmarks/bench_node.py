@@ -43,10 +43,12 @@ def _pct(values: np.ndarray, p: float) -> float:
     return float(np.percentile(values, p)) if values.size else float('nan')
 
 
-def run_rate(rate: int, seconds: float, warmup: float, domain: int) -> dict[str, float]:
+def run_rate(rate: int, seconds: float, warmup: float, domain: int,
+             realtime_priority: int = 0) -> dict[str, float]:
     """Run the node at ``rate`` Hz while hopping; return the measured numbers."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.serialization import deserialize_message
     from geometry_msgs.msg import PointStamped, PoseArray
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState
@@ -61,7 +63,8 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int) -> dict[str,
     hops = int((warmup + seconds) / hop_s) + 6
     command = [NODE, '--ros-args', '--params-file', os.path.join(ROOT, 'config', 'planner.yaml'),
                '-p', f'control_rate_hz:={rate}', '-p', f'timing_log_path:={log.name}',
-               '-p', f'goal_queue_size:={hops + 4}', '-p', 'com_state_timeout_s:=0.1']
+               '-p', f'goal_queue_size:={hops + 4}', '-p', 'com_state_timeout_s:=0.1',
+               '-p', f'realtime_priority:={realtime_priority}']
     process = subprocess.Popen(command, env=_environment(domain), stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
     context = rclpy.Context()
@@ -71,10 +74,12 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int) -> dict[str,
     diagnostics: list[dict[str, str]] = []
     latest_com: list = []
     try:
+        # raw subscriptions: this process must not steal the node's CPU deserialising 2 kHz
         node.create_subscription(JointState, 'joint_states',
-                                 lambda msg: arrivals.append(time.monotonic()), 1000)
+                                 lambda msg: arrivals.append(time.monotonic()), 1000, raw=True)
         node.create_subscription(PointStamped, 'com_reference',
-                                 lambda msg: latest_com.append(msg), 10)
+                                 lambda msg: latest_com.__setitem__(slice(None), [msg]), 10,
+                                 raw=True)
         node.create_subscription(
             DiagnosticArray, '/diagnostics',
             lambda msg: diagnostics.append({kv.key: kv.value for kv in msg.status[0].values}),
@@ -100,7 +105,7 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int) -> dict[str,
             executor.spin_once(timeout_sec=0.002)
             now = time.monotonic()
             if now >= next_com and latest_com:
-                point = latest_com[-1].point
+                point = deserialize_message(latest_com[-1], PointStamped).point
                 odometry = Odometry()
                 odometry.header = ros_messages.header(0, 'world')
                 odometry.pose.pose.position = point
@@ -129,7 +134,7 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int) -> dict[str,
     on_time = (lateness + compute) <= dt
     span = start_times[-1] - start_times[0] if start_times.size > 1 else float('nan')
     return {
-        'rate_hz': rate, 'ticks': int(k.size),
+        'rate_hz': rate, 'realtime_priority': realtime_priority, 'ticks': int(k.size),
         'achieved_rate_hz': (k.size - 1) / span if span > 0 else float('nan'),
         'jitter_p50_us': 1e6 * _pct(jitter, 50), 'jitter_p99_us': 1e6 * _pct(jitter, 99),
         'jitter_max_us': 1e6 * float(jitter.max()) if jitter.size else float('nan'),
@@ -155,13 +160,16 @@ def main() -> int:
     parser.add_argument('--rates', type=int, nargs='+', default=[500, 1000])
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--warmup', type=float, default=2.0)
+    parser.add_argument('--realtime-priority', type=int, nargs='+', default=[0],
+                        help='SCHED_FIFO priorities of the control thread to run (0 = off)')
     args = parser.parse_args()
     domain = random.randint(5, 95)
     os.environ.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                        'ROS_DOMAIN_ID': str(domain)})
     print(f'planner_node benchmark: {os.cpu_count()} CPUs, ROS_DOMAIN_ID={domain}, '
           f'{args.seconds} s measured after {args.warmup} s warm-up, hopping continuously')
-    results = [run_rate(rate, args.seconds, args.warmup, domain) for rate in args.rates]
+    results = [run_rate(rate, args.seconds, args.warmup, domain, priority)
+               for priority in args.realtime_priority for rate in args.rates]
     keys = list(results[0])
     width = max(len(key) for key in keys)
     for key in keys:

@@ -11,6 +11,7 @@
     urdf_path: ''  # [-] URDF of the robot; empty = the shipped robot (a robot_description message replaces it)
     diagnostics_rate_hz: 10.0  # [Hz] rate of /diagnostics (every round(control_rate_hz / diagnostics_rate_hz) ticks)
     timing_log_path: ''  # [-] benchmarks: write every tick's timing (k, lateness, compute time) as CSV to this file at shutdown; empty = off
+    realtime_priority: 0  # [-] wall clock: SCHED_FIFO priority of the control thread (1-99; needs CAP_SYS_NICE or an rtprio limit); 0 = default scheduler
     start:
       x: 0.0  # [m] initial feet midpoint x in the world frame
       y: 0.0  # [m] initial feet midpoint y in the world frame
