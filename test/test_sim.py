@@ -1,0 +1,225 @@
+"""Physics check in MuJoCo: model consistency with pinocchio, two hops, a push, the ROS path."""
+
+import io
+import json
+import os
+import subprocess
+import sys
+from contextlib import redirect_stdout
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from bcr_hop_planner.config import HopGoal
+from bcr_hop_planner.exceptions import ConfigError
+from bcr_hop_planner.robot_model import default_robot
+from bcr_hop_planner.sim.closed_loop import (ClosedLoopSim, MAX_LANDING_ERROR, MAX_TILT_DEG,
+                                             PushSpec, demo_goals, format_table,
+                                             run_closed_loop)
+from bcr_hop_planner.sim.mujoco_model import SimConfig, SimModel, polygon_margin, \
+    support_polygon
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return default_robot()
+
+
+@pytest.fixture(scope='module')
+def sim(robot):
+    return SimModel(robot)
+
+
+def _random_configuration(robot, rng):
+    q = pin.randomConfiguration(robot.model, np.clip(robot.model.lowerPositionLimit, -1, 1),
+                                np.clip(robot.model.upperPositionLimit, -1, 1))
+    q[0:3] = rng.uniform(-0.5, 0.5, 3)
+    q[3:7] = pin.Quaternion(pin.exp3(rng.uniform(-1.0, 1.0, 3))).coeffs()
+    return q
+
+
+def _assert_hop_passes(hop):
+    assert hop.plan_error == ''
+    assert not hop.fell
+    assert hop.max_tilt_deg < MAX_TILT_DEG
+    assert not hop.non_sole_contact, hop.non_sole_geoms
+    # a real flight: no sole contact for at least half the planned flight, at most twice it
+    assert 0.5 * hop.flight_time_planned <= hop.flight_time_measured \
+        <= 2.0 * hop.flight_time_planned
+    assert hop.liftoff_time < hop.landing_time
+    assert hop.landing_error <= MAX_LANDING_ERROR
+    assert hop.failures() == []
+
+
+def test_mujoco_and_pinocchio_agree_on_mass_com_soles_and_trunk(robot, sim):
+    rng = np.random.default_rng(7)
+    data = mujoco.MjData(sim.model)
+    assert sim.model.body_subtreemass[sim.root_body_id] == pytest.approx(robot.mass, rel=1e-12)
+    for _ in range(10):
+        q = _random_configuration(robot, rng)
+        sim.set_state(data, q)
+        com, _ = sim.com_state(data)
+        np.testing.assert_allclose(com, robot.com_position(q), atol=1e-10)
+        left, right = sim.sole_poses(data)
+        for pose, transform in ((left, robot.left_sole_transform(q)),
+                                (right, robot.right_sole_transform(q))):
+            np.testing.assert_allclose(pose.position_in_world, transform[:3, 3], atol=1e-10)
+        for geom_id, transform in zip(sim.sole_geom_ids, (robot.left_sole_transform(q),
+                                                          robot.right_sole_transform(q))):
+            np.testing.assert_allclose(data.geom_xmat[geom_id].reshape(3, 3),
+                                       transform[:3, :3], atol=1e-10)
+        np.testing.assert_allclose(sim.trunk_rotation(data), robot.trunk_transform(q)[:3, :3],
+                                   atol=1e-10)
+        np.testing.assert_allclose(sim.pin_from_qpos(sim.qpos_from_pin(q)), q, atol=1e-12)
+
+
+def test_velocity_maps_agree_on_the_com_velocity(robot, sim):
+    rng = np.random.default_rng(11)
+    data = mujoco.MjData(sim.model)
+    pin_data = robot.model.createData()
+    for _ in range(10):
+        q = _random_configuration(robot, rng)
+        v = rng.uniform(-1.0, 1.0, robot.nv)
+        sim.set_state(data, q, v)
+        _, com_velocity = sim.com_state(data)
+        pin.centerOfMass(robot.model, pin_data, q, v)
+        np.testing.assert_allclose(com_velocity, pin_data.vcom[0], atol=1e-10)
+        np.testing.assert_allclose(sim.pin_v_from_qvel(data.qpos, data.qvel), v, atol=1e-12)
+
+
+def test_joints_are_matched_by_name_and_every_joint_has_its_actuators(robot, sim):
+    model = sim.model
+    assert model.nu == 3 * len(robot.joint_names)
+    for index, name in enumerate(robot.joint_names):
+        assert model.joint(name).qposadr[0] == sim.joint_qpos_adr[index]
+        for ids in (sim.position_actuator_ids, sim.velocity_actuator_ids,
+                    sim.torque_actuator_ids):
+            assert model.actuator_trnid[ids[index], 0] == model.joint(name).id
+    # the URDF effort limits clamp the actuators (effort_scale = 1)
+    limits = model.jnt_actfrcrange[[model.joint(n).id for n in robot.joint_names], 1]
+    np.testing.assert_allclose(limits, robot.joint_effort_limit)
+
+
+def test_only_the_sole_boxes_of_the_feet_collide(sim):
+    model = sim.model
+    foot_bodies = {int(model.geom_bodyid[g]) for g in sim.sole_geom_ids}
+    for geom_id in range(model.ngeom):
+        if int(model.geom_bodyid[geom_id]) in foot_bodies and geom_id not in sim.sole_geom_ids:
+            assert model.geom_contype[geom_id] == 0 and model.geom_conaffinity[geom_id] == 0
+
+
+def test_support_polygon_and_margin_on_random_points():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        points = rng.uniform(-1.0, 1.0, (12, 2))
+        hull = support_polygon(points)
+        for point in points:   # every point inside or on the hull
+            assert polygon_margin(point, hull) >= -1e-12
+        centroid = hull.mean(axis=0)
+        assert polygon_margin(centroid, hull) > 0.0
+        outside = np.array([2.0, rng.uniform(-1.0, 1.0)])
+        assert polygon_margin(outside, hull) < 0.0
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    assert polygon_margin(np.array([0.5, 0.25]), square) == pytest.approx(0.25)
+
+
+def test_sim_config_rejects_bad_values():
+    with pytest.raises(ConfigError, match='kp'):
+        SimConfig(kp=-1.0)
+    with pytest.raises(ConfigError, match='substeps'):
+        SimConfig(substeps=0)
+    with pytest.raises(ConfigError, match='contact_timeconst'):
+        SimConfig(contact_timeconst=1e-4)
+    with pytest.raises(ConfigError, match='hop_index'):
+        run_closed_loop(demo_goals()[:1], pushes=[PushSpec(3)])
+
+
+def test_two_hops_in_simulation_meet_the_acceptance_criteria():
+    result = run_closed_loop(demo_goals()[:2])   # forward, then backward to the start
+    assert [hop.name for hop in result.hops] == ['forward', 'backward']
+    for hop in result.hops:
+        _assert_hop_passes(hop)
+        assert hop.min_zmp_margin >= -1e-3   # CoP inside the support polygon (1 mm slack)
+    assert result.passed and result.failures == ()
+    # the second hop was planned from the measured state (not the planned rest state)
+    assert np.linalg.norm(result.hops[1].start_com_velocity) > 0.0
+    table = format_table(result.hops)
+    assert 'forward' in table and 'backward' in table
+
+
+def test_a_push_before_a_hop_is_replanned_from_and_absorbed():
+    goals = [('in place', HopGoal(np.array([0.0, 0.0])))]
+    result = run_closed_loop(goals, pushes=[PushSpec(0, (0.0, 0.1, 0.0))])
+    (push,) = result.pushes
+    assert push['com_velocity_after'][1] > 0.05          # the push was real
+    hop = result.hops[0]
+    assert hop.start_com_velocity[1] > 0.05              # planned from the disturbed state
+    _assert_hop_passes(hop)
+
+
+def test_the_monitor_reports_a_fall_and_non_sole_contacts(robot):
+    loop = ClosedLoopSim()
+    q = np.array(loop.q_reference)
+    q[2] = 0.05                                          # lying on its side on the floor
+    q[3:7] = pin.Quaternion(pin.exp3(np.array([1.5, 0.0, 0.0]))).coeffs()
+    loop.sim.set_state(loop.data, q)
+    loop.monitor.begin(loop.data, 0, 'down', HopGoal(np.zeros(2)), loop.params, np.zeros(3),
+                       np.zeros(3))
+    loop.monitor.start_com_z = 0.26
+    for _ in range(20):
+        loop.track_configuration(q)
+    hop = loop.monitor.end(loop.data)
+    assert hop.fell and hop.non_sole_contact and hop.max_tilt_deg > 45.0
+    reasons = hop.failures()
+    assert any('fell' in reason for reason in reasons)
+    assert any('non-sole contact' in reason for reason in reasons)
+
+
+def test_two_hops_through_the_ros_node_in_sim_time_lockstep():
+    from bcr_hop_planner.sim.ros_sim import run_ros_sim
+    result = run_ros_sim(demo_goals()[:2], timeout=60.0)
+    assert len(result.hops) == 2
+    for hop in result.hops:
+        _assert_hop_passes(hop)
+    assert result.timing['node_ticks'] == result.control_ticks
+
+
+def test_cli_sim_json_has_the_per_hop_keys():
+    from bcr_hop_planner.cli import main
+    out = io.StringIO()
+    with redirect_stdout(out):
+        code = main(['sim', '--no-ros', '--hops', '1', '--json'])
+    report = json.loads(out.getvalue())
+    assert code == 0 and report['passed'] is True
+    (hop,) = report['hops']
+    for key in ('flight_time_planned', 'flight_time_measured', 'landing_error', 'max_tilt_deg',
+                'non_sole_contact', 'fell', 'min_zmp_margin'):
+        assert key in hop
+    assert hop['flight_time_planned'] == pytest.approx(0.1)
+
+
+def test_offscreen_rendering_writes_an_animated_gif(tmp_path):
+    script = (
+        'import numpy as np\n'
+        'from PIL import Image\n'
+        'from bcr_hop_planner.config import standing_start\n'
+        'from bcr_hop_planner.robot_model import default_robot\n'
+        'from bcr_hop_planner.sim.mujoco_model import SimModel\n'
+        'from bcr_hop_planner.sim.render import render_frames, write_gif\n'
+        'robot = default_robot(); sim = SimModel(robot)\n'
+        'q = robot.standing_configuration(standing_start())\n'
+        'qpos = np.array([sim.qpos_from_pin(q)] * 3); qpos[1:, 0] += [0.02, 0.04]\n'
+        'images = render_frames(sim, qpos, 64, 48)\n'
+        'assert images[0].shape == (48, 64, 3) and images[0].std() > 5.0\n'
+        f'print(write_gif(images, {str(tmp_path / "hops.gif")!r}))\n')
+    env = dict(os.environ, MUJOCO_GL='egl')
+    done = subprocess.run([sys.executable, '-c', script], env=env, capture_output=True,
+                          text=True, timeout=60, cwd=REPO)
+    assert done.returncode == 0, done.stdout + done.stderr
+    from PIL import Image
+    with Image.open(tmp_path / 'hops.gif') as gif:
+        assert gif.n_frames == 3
