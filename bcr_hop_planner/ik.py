@@ -74,6 +74,12 @@ class IkWeights:
         soft_progress: Once the COM and soles are met, stop when a step did not bring the
             weighted soft-task cost below this fraction of its previous value, in (0, 1].
         limit_passes: Clamp-and-re-solve passes for the joint limits, >= 0.
+
+    The COM and soles get 10: they must be met to 1e-6 whatever the soft tasks ask. The
+    trunk / angular-momentum multipliers (0.03, 3) balance eq. 24 against eq. 25: a trunk
+    rotation of 1 rad changes ``J_A dtheta / (m l^2)`` by only ~(rho/l)^2 ~ 0.03 (rho: radius of
+    gyration), so with (1, 1) the trunk task overrides the momentum task until w_W0 < 0.03 and
+    L jumps at lift-off and landing (see docs/readme_ik.md for the sweep).
     """
 
     com: float = 10.0
@@ -97,6 +103,11 @@ class IkWeights:
             if not math.isfinite(value) or value < 0.0:
                 raise IkError(f'IK weight {name} must be finite and >= 0, got {name}={value}')
             object.__setattr__(self, name, value)
+        if self.posture > 1.0:
+            raise IkError(f'posture is a gain per iteration in [0, 1], got posture={self.posture}')
+        if not 0.0 < float(self.soft_progress) <= 1.0:
+            raise IkError(f'soft_progress must be in (0, 1], got {self.soft_progress=}')
+        object.__setattr__(self, 'soft_progress', float(self.soft_progress))
         for name in ('damping', 'com_tolerance', 'sole_tolerance', 'soft_tolerance',
                      'step_tolerance'):
             value = float(getattr(self, name))

@@ -391,7 +391,7 @@ def test_non_sample_raises(robot, stance):
 
 @pytest.mark.parametrize('kwargs', [
     {'com': -1.0}, {'feet': float('nan')}, {'damping': 0.0}, {'max_iterations': 0},
-    {'max_iterations': 1.5}, {'com_tolerance': -1e-6},
+    {'max_iterations': 1.5}, {'com_tolerance': -1e-6}, {'posture': 2.0}, {'soft_progress': 0.0},
 ])
 def test_bad_weights_raise(kwargs):
     with pytest.raises(IkError):
