@@ -5,17 +5,22 @@ Pipeline of :func:`plan_hop`:
 1. Reach checks (hop distance, yaw change, ground height change: :class:`HopParams` limits).
 2. Vertical z(t) (:mod:`bcr_hop_planner.vertical`), take-off heights above the take-off ground,
    landing heights above the landing ground.
-3. Omega of each support phase for the constant-omega BCR closed form. ``paper`` mode: the
-   natural reading of the paper for a robot at rest, ``w0 = sqrt(g / (z0 - zZ0))`` and
-   ``wT = sqrt(g / (zT - zZT))``. ``default`` mode: the root of the time average of the true
-   ``w^2(t) = (z'' + g) / (z - zZ)`` over the phase (trapezoid on the RKG grid); it is exact
-   for a constant w^2, uses the measured start acceleration when the state is not at rest, and
-   keeps the interference that the landing correction has to absorb small.
+3. Omega of each support phase for the constant-omega BCR closed form, in both modes: the LIPM
+   frequency at the start and end heights, ``w0 = sqrt(g / (z0 - zZ0))`` and
+   ``wT = sqrt(g / zT)`` (zT above the landing ground). This is eq. 7 at rest (the paper's
+   w(0), w(T) for a robot that starts and ends standing) and is kept when the start is not at
+   rest: the measured velocity and acceleration enter through the boundary conditions and the
+   re-integration, not through omega. (Alternatives measured on the 25 test scenarios: the
+   root of the time-average of the true w^2(t) over each phase gives 20-50 mm of
+   vertical-horizontal interference at the end of a standing hop instead of 0.3-0.8 mm.)
 4. BCR for x and y (:mod:`bcr_hop_planner.horizontal`), ZMP targets from the feet: centre of the
    take-off soles before lift-off, centre of the landing soles after landing.
 5. Interference absorption: eq. 4 re-integrated with w^2(t) by Runge-Kutta-Gill
    (:mod:`bcr_hop_planner.rkg`), ``rkg_steps_per_phase`` steps in each support phase (aligned
-   with T1 and T2), ballistic flight; zZ is the ground under the current support.
+   with T1 and T2), ballistic flight; zZ is the ground under the current support. Where a
+   paper-mode profile would pull (z'' + g < 0) w^2 is taken as 0: the ground cannot pull, so
+   there is no horizontal force either (with it the paper's example ends 8.6 mm from the goal
+   after RKG, the paper reports "within 8 mm"; without it, 25 mm).
 6. Landing correction (beyond the paper): the desired end position and velocity fed to the
    relaxation are shifted so that the re-integrated COM ends on the goal position and velocity.
    With z(t) fixed everything is affine, so the closed form needs one 2x2 solve per axis and
@@ -63,7 +68,10 @@ class PlanReport:
         end_error_corrected: Executed COM at T minus desired [m].
         end_velocity_error_rkg: Re-integrated velocity at T (uncorrected) minus desired [m/s].
         end_velocity_error_corrected: Executed velocity at T minus desired [m/s].
-        min_fz_margin: min of z'' + g over both support phases [m/s^2] (< 0: pulling).
+        min_fz_margin: min of z'' + g over both support phases [m/s^2] (< 0: pulling; 0 in
+            the default mode, reached exactly at lift-off and landing).
+        min_fz_away: min of z'' + g away from lift-off and landing (outside the
+            ``fz_window`` windows) [m/s^2].
         min_zmp_margin: min distance of the executed ZMP inside the support polygon over both
             support phases [m] (< 0: outside).
         w0: Omega used in the take-off phase [1/s].
@@ -87,6 +95,7 @@ class PlanReport:
     end_velocity_error_rkg: tuple[float, float]
     end_velocity_error_corrected: tuple[float, float]
     min_fz_margin: float
+    min_fz_away: float
     min_zmp_margin: float
     w0: float
     wT: float
@@ -246,7 +255,7 @@ class HopPlan:
         y = h00 * a[1] + h10 * h * a[3] + h01 * b[1] + h11 * h * b[3]
         vx = d00 * a[0] + d10 * a[2] + d01 * b[0] + d11 * b[2]
         vy = d00 * a[1] + d10 * a[3] + d01 * b[1] + d11 * b[3]
-        w2 = (az + p.gravity) / (z - ground)
+        w2 = max((az + p.gravity) / (z - ground), 0.0)  # the ground cannot pull
         zx, zy = self.zmp_xy(t)
         return [x, y, z], [vx, vy, vz], [w2 * (x - zx), w2 * (y - zy), az]
 
@@ -328,27 +337,21 @@ class HopPlan:
         return out
 
 
-def _omegas(params: HopParams, z0: float, ground0: float, h: tuple[float, float],
-            w2_half: tuple[np.ndarray, np.ndarray]) -> tuple[float, float]:
+def _omegas(params: HopParams, z0: float, ground0: float) -> tuple[float, float]:
     """Omega of each support phase for the constant-omega BCR (see the module docstring)."""
     g = params.gravity
-    if params.vertical_mode == 'paper':
-        return math.sqrt(g / (z0 - ground0)), math.sqrt(g / params.zT)
-    out = []
-    for _step, w2 in zip(h, w2_half):
-        # trapezoid on the half-step grid
-        mean = float(np.sum(w2[1:-1]) + 0.5 * (w2[0] + w2[-1])) / (w2.size - 1)
-        if not mean > 0.0:
-            raise InfeasibleGoal(f'mean w^2 over a support phase is {mean} <= 0',
-                                 condition='omega', amount=-mean)
-        out.append(math.sqrt(mean))
-    return out[0], out[1]
+    return math.sqrt(g / (z0 - ground0)), math.sqrt(g / params.zT)
 
 
 def _w2_half(coeffs: tuple, h: float, n: int, ground: float, g: float) -> np.ndarray:
-    """w^2 = (z'' + g) / (z - ground) at the 2n + 1 half-step times of one support phase."""
+    """w^2 = max(0, (z'' + g) / (z - ground)) at the 2n + 1 half-step times of one phase.
+
+    The ground cannot pull: where a (paper-mode) profile asks for z'' + g < 0 the contact
+    force, and with it the horizontal force m w^2 (x - xZ), is zero. (The default profile
+    never gets there.)
+    """
     s = np.arange(2 * n + 1) * (0.5 * h)
-    return (_poly_grid(coeffs, s, 2) + g) / (_poly_grid(coeffs, s, 0) - ground)
+    return np.maximum((_poly_grid(coeffs, s, 2) + g) / (_poly_grid(coeffs, s, 0) - ground), 0.0)
 
 
 def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
@@ -388,7 +391,7 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
     h3 = (params.T - params.T2) / n
     w2_take = _w2_half(vertical.coeffs_takeoff, h1, n, ground0, g)
     w2_land = _w2_half(vertical.coeffs_landing, h3, n, ground1, g)
-    w0, wT = _omegas(params, float(x0[2]), ground0, (h1, h3), (w2_take, w2_land))
+    w0, wT = _omegas(params, float(x0[2]), ground0)
     system = bcr_system(w0, wT, params.beta, params.T1, params.T2, params.T)
 
     landing = goal.foot_poses(feet)
@@ -507,7 +510,8 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
         end_error_corrected=_pair(end_pos - desired),
         end_velocity_error_rkg=_pair(ends_rkg[1] - desired_v),
         end_velocity_error_corrected=_pair(end_vel - desired_v),
-        min_fz_margin=vertical.min_fz_margin, min_zmp_margin=min(margins), w0=w0, wT=wT,
+        min_fz_margin=vertical.min_fz_margin, min_fz_away=vertical.min_fz_away,
+        min_zmp_margin=min(margins), w0=w0, wT=wT,
         used_qp=bool(used_qp), correction_iterations=int(iterations))
     if params.zmp_mode == 'constrained' and params.landing_correction:
         miss = float(np.hypot(*report.end_error_corrected))

@@ -111,6 +111,9 @@ class VerticalProfile:
         min_fz_margin: min of z'' + g over both support phases on a fine grid [m/s^2]
             (negative means the feet would have to pull).
         mode: ``'default'`` or ``'paper'``.
+        min_fz_away: min of z'' + g outside the windows of ``fz_window`` times the phase
+            duration next to lift-off and landing [m/s^2] (default mode: >= fz_margin,
+            except where capped by the measured start force).
     """
 
     T1: float
@@ -126,6 +129,7 @@ class VerticalProfile:
     ground_landing: float
     min_fz_margin: float
     mode: str
+    min_fz_away: float = math.nan
 
     def evaluate(self, t: float) -> tuple[float, float, float]:
         """Return z [m], z' [m/s], z'' [m/s^2] at time t (clamped to [0, T])."""
@@ -236,9 +240,11 @@ def plan_vertical(z0: float, vz0: float, az0: float, params: HopParams,
     min_fz = min(float(np.min(u1)), float(np.min(u3)))
     if abs(min_fz) < 1e-9:  # exactly 0 at lift-off/landing, up to round-off
         min_fz = 0.0
+    keep = int(round((1.0 - params.fz_window) * _N_VERIFY))
+    min_away = min(float(np.min(u1[:keep + 1])), float(np.min(u3[_N_VERIFY - keep:])))
     return VerticalProfile(T1, T2, T, g, tuple(float(c) for c in c1),
                            tuple(float(c) for c in c3), z1, z2, vz1, ground_takeoff,
-                           ground_landing, min_fz, params.vertical_mode)
+                           ground_landing, min_fz, params.vertical_mode, min_away)
 
 
 @functools.lru_cache(maxsize=64)

@@ -43,7 +43,7 @@ def main() -> None:
     moving = StartState(ComState(base.com.position_in_world + [0.005, -0.003, 0.0],
                                  np.array([0.05, -0.03, 0.02])), base.left_foot,
                         base.right_foot)
-    qp_goal = HopGoal(np.array([0.067, 0.03]))  # the exact correction leaves the feet
+    qp_goal = HopGoal(np.array([0.075, 0.04]))  # the exact correction leaves the feet
     variants = [
         ('default (constrained, correction)', lambda: plan_hop(start, goal)),
         ('closed form, correction', lambda: plan_hop(start, goal,

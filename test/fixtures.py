@@ -74,7 +74,7 @@ def varied_scenarios() -> list[Scenario]:
         Scenario('step_up_3cm', rest, _goal(0.05, 0.0, ground=0.03)),
         Scenario('step_down_3cm', standing_start(FEET, ground_height=0.03),
                  _goal(0.05, 0.0, ground=0.0)),
-        Scenario('forward_limit_qp', rest, _goal(0.067, 0.03)),
+        Scenario('forward_limit_qp', rest, _goal(0.075, 0.04)),
         Scenario('away_and_turned', away,
                  _goal(0.3 + 0.05 * c, -0.2 + 0.05 * s, yaw=0.6)),
     ]

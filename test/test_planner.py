@@ -147,17 +147,17 @@ def test_executed_trajectory_solves_eq4_with_the_time_varying_w2():
 
 
 def test_rkg_with_constant_w_reproduces_the_closed_form_plan(monkeypatch):
-    original = planner_module._w2_half
+    # replace w^2(t) by the BCR's own constant omega^2 (take-off first, then landing)
+    omegas2 = [9.8 / 0.26, 9.8 / PARAMS.zT]
 
     def constant(coeffs, h, n, ground, g):
-        w2 = original(coeffs, h, n, ground, g)
-        mean = (np.sum(w2[1:-1]) + 0.5 * (w2[0] + w2[-1])) / (w2.size - 1)
-        return np.full_like(w2, mean)
+        return np.full(2 * n + 1, omegas2.pop(0))
 
     monkeypatch.setattr(planner_module, '_w2_half', constant)
     example = paper_example()
     report = plan_hop(example.start, example.goal,
                       HopParams(landing_correction=False)).report
+    assert report.w0 ** 2 == pytest.approx(9.8 / 0.26)
     assert report.end_error_rkg[0] == pytest.approx(report.end_error_plan[0], abs=1e-9)
 
 

@@ -27,12 +27,13 @@ _KEYS = {
     'end_error_plan': ('end_error_plan', True), 'end_error_rkg': ('end_error_rkg', True),
     'end_error_corrected': ('end_error_corrected', True),
     'min_fz_margin': ('min_fz_margin', False), 'min_zmp_margin': ('min_zmp_margin', False),
+    'min_fz_away': ('min_fz_away', False),
     'end_velocity_error_corrected': ('end_velocity_error_corrected', True),
     'xZ0_executed': ('xZ0_executed', True), 'xZT_executed': ('xZT_executed', True),
     'w0': ('w0', False), 'wT': ('wT', False),
 }
-_UNITS = {'vT': 'm/s', 'v1': 'm/s', 'min_fz_margin': 'm/s^2', 'end_velocity_error_corrected':
-          'm/s', 'w0': '1/s', 'wT': '1/s'}
+_UNITS = {'vT': 'm/s', 'v1': 'm/s', 'min_fz_margin': 'm/s^2', 'min_fz_away': 'm/s^2',
+          'end_velocity_error_corrected': 'm/s', 'w0': '1/s', 'wT': '1/s'}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -116,6 +117,8 @@ def format_table(report: dict) -> str:
         row = f'{key:30s} {_UNITS.get(key, "m"):6s}'
         for mode in report:
             value = report[mode].get(key)
+            if value is not None and abs(value) < 5e-7:
+                value = 0.0  # no '-0.000000'
             row += f'{value:14.6f}' if value is not None else f'{"-":>14s}'
         lines.append(row)
     for mode, entry in report.items():
