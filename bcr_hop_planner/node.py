@@ -404,6 +404,20 @@ class HopPlannerNode(Node):
             for k, start_s, lateness_s, compute_s in self._timing_log:
                 stream.write(f'{k},{start_s!r},{lateness_s!r},{compute_s!r}\n')
 
+    def set_executor_priority(self) -> None:
+        """Give the calling (executor) thread SCHED_FIFO ``realtime_priority - 1``, if set.
+
+        The callbacks hold the GIL the control thread needs; if they ran at the default
+        priority, a busy machine would preempt them while they hold it (priority inversion).
+        """
+        priority = self.config.realtime_priority - 1
+        if self.config.realtime_priority <= 0 or priority < 1:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (AttributeError, OSError) as exn:
+            self.get_logger().warning(f'executor thread: SCHED_FIFO {priority} refused: {exn}')
+
     def destroy_node(self) -> None:
         """Stop the control thread, write the timing log (if enabled), destroy the node."""
         self._stop.set()
@@ -458,6 +472,7 @@ def main(args: Optional[list[str]] = None) -> int:
         # Everything built so far lives as long as the node: keep it out of the cyclic GC,
         # whose full collections otherwise take tens of ms (measured) and stall the ticks.
         gc.freeze()
+        node.set_executor_priority()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()

@@ -167,7 +167,8 @@ def main() -> int:
     os.environ.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                        'ROS_DOMAIN_ID': str(domain)})
     print(f'planner_node benchmark: {os.cpu_count()} CPUs, ROS_DOMAIN_ID={domain}, '
-          f'{args.seconds} s measured after {args.warmup} s warm-up, hopping continuously')
+          f'{args.seconds} s measured after {args.warmup} s warm-up, hopping continuously; '
+          f'load average before: {os.getloadavg()[0]:.2f}')
     results = [run_rate(rate, args.seconds, args.warmup, domain, priority)
                for priority in args.realtime_priority for rate in args.rates]
     keys = list(results[0])
@@ -180,6 +181,7 @@ def main() -> int:
                 'fraction') else f'{value:>12.1f}' if isinstance(value, float)
                 else f'{value!s:>12}')
         print(f'{key:<{width}} ' + ' '.join(cells))
+    print(f'load average after: {os.getloadavg()[0]:.2f} (other processes share these CPUs)')
     return 0
 
 
