@@ -80,7 +80,7 @@ def poly_eval(coeffs: tuple[float, ...], s: float) -> tuple[float, float, float]
     return p, v, a
 
 
-def _poly_grid(coeffs: np.ndarray, s: np.ndarray, deriv: int) -> np.ndarray:
+def poly_grid(coeffs: np.ndarray, s: np.ndarray, deriv: int) -> np.ndarray:
     """Evaluate the deriv-th derivative of an ascending-power polynomial on an array (Horner)."""
     c = [float(v) for v in coeffs]
     for _ in range(deriv):
@@ -147,8 +147,8 @@ class VerticalProfile:
         t3 = np.linspace(self.T2, self.T, n + 1)
         c1 = np.array(self.coeffs_takeoff)
         c3 = np.array(self.coeffs_landing)
-        z = np.concatenate([_poly_grid(c1, t1, 0), _poly_grid(c3, t3 - self.T2, 0)])
-        a = np.concatenate([_poly_grid(c1, t1, 2), _poly_grid(c3, t3 - self.T2, 2)])
+        z = np.concatenate([poly_grid(c1, t1, 0), poly_grid(c3, t3 - self.T2, 0)])
+        a = np.concatenate([poly_grid(c1, t1, 2), poly_grid(c3, t3 - self.T2, 2)])
         ground = np.concatenate([np.full(n + 1, self.ground_takeoff),
                                  np.full(n + 1, self.ground_landing)])
         return np.concatenate([t1, t3]), z, a, z - ground
@@ -228,10 +228,10 @@ def plan_vertical(z0: float, vz0: float, az0: float, params: HopParams,
     grid1 = np.arange(_N_CHECK + 1) * (h1 / _N_CHECK)
     grid3 = np.arange(_N_CHECK + 1) * (h3 / _N_CHECK)
     if params.vertical_mode == 'paper':
-        u1 = _poly_grid(c1, np.arange(_N_VERIFY + 1) * (h1 / _N_VERIFY), 2) + g
-        u3 = _poly_grid(c3, np.arange(_N_VERIFY + 1) * (h3 / _N_VERIFY), 2) + g
-    min_height = min(float(np.min(_poly_grid(c1, grid1, 0))) - ground_takeoff,
-                     float(np.min(_poly_grid(c3, grid3, 0))) - ground_landing)
+        u1 = poly_grid(c1, np.arange(_N_VERIFY + 1) * (h1 / _N_VERIFY), 2) + g
+        u3 = poly_grid(c3, np.arange(_N_VERIFY + 1) * (h3 / _N_VERIFY), 2) + g
+    min_height = min(float(np.min(poly_grid(c1, grid1, 0))) - ground_takeoff,
+                     float(np.min(poly_grid(c3, grid3, 0))) - ground_landing)
     if min_height <= 0.0:
         raise InfeasibleGoal(
             f'the vertical profile takes the COM to or below the ground (min height '
@@ -261,7 +261,7 @@ def _bump_basis(h: float, n: int, degree: int) -> tuple[np.ndarray, np.ndarray, 
     for j in range(degree):
         b = np.polynomial.polynomial.polymul(base, [0.0] * j + [1.0 / h ** (6 + j)])
         coeffs[j, :b.size] = b
-    phi = np.stack([_poly_grid(coeffs[j], s, 2) for j in range(degree)], axis=1)
+    phi = np.stack([poly_grid(coeffs[j], s, 2) for j in range(degree)], axis=1)
     pinv = np.linalg.pinv(phi)
     for array in (coeffs, phi, pinv):
         array.setflags(write=False)
@@ -298,7 +298,7 @@ def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: 
     bound = _phase_bound(s, h, params, takeoff, u0)
     c = np.zeros(6 + _BUMP_DEGREE)
     c[:len(coeffs)] = coeffs
-    u_q = _poly_grid(coeffs, s, 2) + g
+    u_q = poly_grid(coeffs, s, 2) + g
     basis, phi, pinv = _bump_basis(h, _N_VERIFY, _BUMP_DEGREE)
     dev = u_q - float(np.mean(u_q))
     d = -(pinv @ dev)
@@ -356,8 +356,3 @@ def _bump_qp(phi: np.ndarray, rhs: np.ndarray, p_mat: np.ndarray,
         if np.all(np.isfinite(d)) and np.all(phi @ d >= rhs - 1e-7):
             return d
     return None
-
-
-def rest_omega(height: float, gravity: float) -> float:
-    """Return sqrt(g / height) [1/s], the LIPM frequency of a COM at rest at ``height`` [m]."""
-    return math.sqrt(gravity / height)
