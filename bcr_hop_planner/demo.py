@@ -11,7 +11,8 @@ Inputs, and why replay reproduces them exactly:
 
 - Goals: the first three as one ``/hop_goals`` PoseArray after the first tick, the others one
   by one on ``/hop_goal`` while hopping, each when fewer than two goals are queued (read from
-  ``/diagnostics``, published at every tick in the demo). Hops chain without stopping.
+  a ``/diagnostics`` stamped after the previous goal took effect; diagnostics come at every
+  tick in the demo). Hops chain without stopping.
 - COM state (``/com_state``, Odometry): the node's own ``/com_reference`` of tick ``k``,
   extrapolated by two ticks with its finite-difference velocity, stamped ``t_{k+2}``.
 - Every input is sent after tick ``k``'s outputs arrived and before ``/clock`` advances, stamped
@@ -355,8 +356,8 @@ def run_demo(out_dir: Optional[Path | str] = None, settings: DemoSettings = Demo
                     [spec.name for spec in outputs if spec.name != '/diagnostics'], 2,
                     ['/hop_goals', '/hop_goal', '/com_state'], timeout_s=1.0)
                 break
-            except BagError:
-                if time.monotonic() > deadline:
+            except BagError as exn:
+                if 'another node' in str(exn) or time.monotonic() > deadline:
                     raise
         wait_for = [name for name in PER_TICK_OUTPUTS if name in {s.name for s in outputs}]
         if settings.diagnostics_every_tick and any(s.name == '/diagnostics' for s in outputs):
@@ -438,6 +439,7 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
     settle_ticks = int(round(settings.settle_s * rate))
     dt_s = 1.0 / rate
     sent = 0
+    last_sent_in = 0  # stamp of the last goal sent: wait for a later queue length
     finished_at: Optional[int] = None
     k = 0
     while True:
@@ -457,13 +459,15 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
             goals.poses = [_pose(target) for target in sequence[:first]]
             driver.send('/hop_goals', goals, t_k)
             sent = first
-        elif sent < n_goals and queued < 2 and listener.diagnostics_stamp_ns == t_k:
+            last_sent_in = stamp_in
+        elif sent < n_goals and queued < 2 and listener.diagnostics_stamp_ns > last_sent_in:
             goal = PoseStamped()
             goal.header.stamp = _stamp(stamp_in)
             goal.header.frame_id = frame
             goal.pose = _pose(sequence[sent])
             driver.send('/hop_goal', goal, t_k)
             sent += 1
+            last_sent_in = stamp_in
         com = listener.com.get(t_k) if settings.com_feedback else None
         if com is not None:
             previous = listener.com.get(tick_stamp_ns(T0_NS, k - 1, rate), com)

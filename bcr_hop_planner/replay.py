@@ -131,6 +131,17 @@ class LockstepDriver:
                 return False
             return all(recorder_subs[name].get_publisher_count() >= 1 for name in node_publishes)
         self.spin_until(matched, timeout_s, 'the planner node to be discovered')
+        settle = time.monotonic() + 0.3
+        while time.monotonic() < settle:
+            self.executor.spin_once(timeout_sec=0.02)
+        crowded = {name: recorder_subs[name].get_publisher_count() for name in node_publishes
+                   if recorder_subs[name].get_publisher_count() > 1}
+        clocks = self.node.count_publishers('/clock')
+        if crowded or clocks > 1:
+            raise BagError(
+                f'another node publishes on this ROS domain ({os.environ.get("ROS_DOMAIN_ID")}): '
+                f'publishers {crowded or ""} /clock x{clocks}; stop it or use another '
+                f'ROS_DOMAIN_ID')
 
     def send(self, topic: str, message: Any, log_time_ns: int, record: bool = True,
              ack_timeout_s: float = 2.0) -> None:

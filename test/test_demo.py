@@ -1,0 +1,137 @@
+"""The demo end to end: node subprocess, sim-time lockstep, bag, table, plots; no node left."""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from bcr_hop_planner.bag import PLANNER_TOPICS, read_bag
+from bcr_hop_planner.cli import main as cli_main
+from bcr_hop_planner.demo import DemoSettings, HopTarget, parse_sequence, run_demo
+from bcr_hop_planner.exceptions import BagError
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[1]
+GOLDEN = ROOT / 'test' / 'data' / 'golden' / 'demo_bag'
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie is dead for our purpose
+        with open(f'/proc/{pid}/stat') as stat:
+            return stat.read().split()[2] != 'Z'
+    except OSError:
+        return False
+
+
+@pytest.fixture(scope='module')
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp('demo') / 'out'
+    stream = io.StringIO()
+    settings = DemoSettings(sequence=(HopTarget(0.03, 0.0, 0.0), HopTarget(0.03, 0.02, 0.2)),
+                            first_batch=1, settle_s=0.1)
+    result = run_demo(out, settings, stream=stream, progress=True)
+    return result, stream.getvalue()
+
+
+def test_the_demo_records_every_topic_and_writes_table_and_plots(demo):
+    result, text = demo
+    assert result.hops_completed + result.goals_rejected == 2, text
+    assert result.out_dir.is_dir() and str(result.out_dir.resolve()) in text
+    bag = read_bag(result.bag)
+    for spec in PLANNER_TOPICS:
+        assert bag.count(spec.name) > 0, spec.name
+    ticks = bag.count('/joint_states')
+    assert ticks == result.ticks == bag.count('/clock')
+    # diagnostics at every tick in the demo (IK time per tick for the table)
+    assert bag.count('/diagnostics') == ticks
+    with AnyReader([result.bag]) as reader:
+        assert reader.message_count == len(bag.messages)
+    table = (result.out_dir / 'table.txt').read_text()
+    rows = [line for line in table.splitlines() if re.match(r'\s+\d+ ', line)]
+    assert len(rows) == result.hops_completed, table
+    assert 'IK p50/p99 [ms]' in table and 'min ZMP margin' in table
+    assert table.splitlines()[0] in text
+    assert len(result.plots) == 5
+    for path in result.plots:
+        assert path.parent == result.out_dir and path.name.startswith('demo_')
+        assert path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 10_000
+    assert (result.out_dir / 'node.log').stat().st_size > 0
+    assert '[demo] t=' in text  # progress was shown
+
+
+def test_the_node_is_stopped_after_the_demo(demo):
+    result, _ = demo
+    assert not _alive(result.node_pid)
+    assert result.node_exit_code is not None
+
+
+def test_the_demo_bag_replays_to_the_same_outputs(demo, tmp_path):
+    result, _ = demo
+    code = cli_main(['replay', str(result.bag), '--quiet', '--out', str(tmp_path / 'replayed')])
+    assert code == 0
+
+
+def test_plot_command_writes_the_plots_of_a_bag(tmp_path, capsys):
+    assert cli_main(['plot', str(GOLDEN), '--out', str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    names = sorted(path.name for path in tmp_path.glob('*.png'))
+    assert names == ['demo_com_height.png', 'demo_com_zmp_feet_xy.png', 'demo_top_view.png',
+                     'demo_trunk_pitch.png', 'demo_vertical_acceleration.png']
+    assert len([line for line in out.splitlines() if re.match(r'\s+\d+ ', line)]) == 2
+
+
+def test_ctrl_c_stops_the_demo_and_its_node(tmp_path):
+    env = dict(os.environ)
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'bcr_hop_planner.cli', 'demo', '--out', str(tmp_path / 'out'),
+         '--no-plots'], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True)
+    pid = None
+    lines = []
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = process.stdout.readline()
+            lines.append(line)
+            match = re.search(r'planner_node started \(pid (\d+)\)', line)
+            if match:
+                pid = int(match.group(1))
+            if pid is not None and '[demo] t=' in line:
+                break
+        assert pid is not None and _alive(pid), ''.join(lines)
+        process.send_signal(signal.SIGINT)
+        process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 130
+    deadline = time.monotonic() + 10
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(pid)
+    # what was recorded up to the interrupt is still a readable bag
+    assert read_bag(tmp_path / 'out' / 'bag').count('/clock') > 0
+
+
+def test_sequences_parse_and_bad_ones_are_rejected():
+    assert parse_sequence('0.05,0,0; 0.1,0.02') == (HopTarget(0.05, 0.0, 0.0),
+                                                    HopTarget(0.1, 0.02, 0.0))
+    for bad in ('', '0.1', '0.1,x,0', '1,2,3,4', 'nan,0,0'):
+        with pytest.raises(BagError):
+            parse_sequence(bad)
