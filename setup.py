@@ -37,7 +37,9 @@ setup(
     python_requires='>=3.10',
     # Kept to what a ROS install lacks: pinocchio and rclpy come from the ROS install there
     # (ros-jazzy-pinocchio, rclpy); on a plain machine the `ros` extra brings them from PyPI.
-    install_requires=['numpy', 'pyyaml', 'osqp>=1.0', 'rosbags>=0.10', 'mcap', 'matplotlib'],
+    install_requires=[
+        'numpy', 'scipy', 'pyyaml', 'osqp>=1.0', 'rosbags>=0.10', 'mcap', 'matplotlib',
+    ],
     extras_require={
         'ros': [
             'pin>=3.0',
