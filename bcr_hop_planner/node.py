@@ -49,6 +49,7 @@ NS_PER_S = 1_000_000_000
 MAX_BACKLOG_S = 0.1  # wall mode: drop the backlog when this far behind [s]
 TRAJECTORY_RESEND_S = 1.0  # trajectory markers are re-sent at least this often [s]
 TRAJECTORY_POINTS = 60
+REJECTION_WARN_S = 5.0  # /diagnostics is WARN for this long after a rejected goal [s]
 TRAJECTORY_SAMPLES_PER_TICK = 3  # the markers are complete 20 ticks after a plan starts
 SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock')
 
@@ -99,6 +100,7 @@ class HopPlannerNode(Node):
         self._timing_log: list[tuple[int, float, float, float]] = []
         self._last_error = ''
         self._last_rejection = ''
+        self._last_rejection_ns: Optional[int] = None
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
 
@@ -207,6 +209,7 @@ class HopPlannerNode(Node):
                 self.last_tick_stamp_ns)
             rejection = self.controller.reject(t, 'invalid', f'{topic}: {exn}')
         self._last_rejection = f'{rejection.reason}: {rejection.message}'
+        self._last_rejection_ns = self.last_tick_stamp_ns
         self.get_logger().warning(f'goal rejected ({rejection.reason}): {rejection.message}')
 
     def robot_description_callback(self, msg: String) -> None:
@@ -352,6 +355,7 @@ class HopPlannerNode(Node):
             None if self._trajectories is None else id(out.plan)))
         for rejection in out.rejections:
             self._last_rejection = f'{rejection.reason}: {rejection.message}'
+            self._last_rejection_ns = stamp_ns
             self.get_logger().warning(f'goal rejected ({rejection.reason}): '
                                       f'{rejection.message}')
         if out.error:
@@ -383,7 +387,9 @@ class HopPlannerNode(Node):
         }
         if out.mode == 'fault':
             level, message = 'error', f'holding the last safe posture: {out.error}'
-        elif out.com_estimate_state == 'stale' or self._last_rejection:
+        elif out.com_estimate_state == 'stale' or (
+                self._last_rejection_ns is not None
+                and stamp_ns - self._last_rejection_ns < REJECTION_WARN_S * NS_PER_S):
             level = 'warn'
             message = (f'{out.mode} {out.phase}; COM estimate {out.com_estimate_state}; '
                        f'last rejection: {self._last_rejection or "none"}')
