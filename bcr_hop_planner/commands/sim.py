@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='call the planner and the IK directly instead of the ROS node')
     parser.add_argument('--timeout', type=float, default=120.0,
                         help='ROS mode: wall-clock budget for the whole run [s]')
+    parser.add_argument('--ik-weights', choices=('sim', 'default'), default='sim',
+                        help="IK weights: 'sim' (slow trunk recovery, the default here) or "
+                             "the IK's own defaults")
     parser.add_argument('--clock-step', type=int, default=5,
                         help='ROS mode: control ticks per /clock step (1: per-tick lockstep)')
 
@@ -74,12 +77,16 @@ def run(args: argparse.Namespace) -> int:
     wall_start = time.perf_counter()   # wall time only to report the real-time factor
     if args.no_ros:
         from bcr_hop_planner.sim.closed_loop import run_closed_loop
-        result = run_closed_loop(goals, pushes=pushes, frame_rate_hz=frame_rate)
+        from bcr_hop_planner.ik import IkWeights
+        weights = IkWeights() if args.ik_weights == 'default' else None
+        result = run_closed_loop(goals, pushes=pushes, frame_rate_hz=frame_rate,
+                                 ik_weights=weights)
         mode = 'in-process planner + IK (--no-ros)'
     else:
         from bcr_hop_planner.sim.ros_sim import run_ros_sim
         result = run_ros_sim(goals, pushes=pushes, frame_rate_hz=frame_rate,
-                             timeout=args.timeout, clock_step_ticks=args.clock_step)
+                             timeout=args.timeout, clock_step_ticks=args.clock_step,
+                             node_ik_weights='node' if args.ik_weights == 'default' else 'sim')
         mode = 'ROS planner node (sim-time lockstep on /clock)'
     wall = time.perf_counter() - wall_start
     out = result.as_dict()
@@ -112,16 +119,24 @@ def run(args: argparse.Namespace) -> int:
     return 0 if result.passed else 1
 
 
+GIF_MAX_BYTES = 1_500_000
+
+
 def _render(result, path: str) -> dict:
+    """Write the GIF (4x slow motion); fewer colours, then fewer frames, until it is small."""
     from bcr_hop_planner.robot_model import default_robot
     from bcr_hop_planner.sim.mujoco_model import SimModel
     from bcr_hop_planner.sim.render import render_frames, write_gif
 
     sim = SimModel(default_robot())
-    frames = result.frames_qpos[::1]
-    images = render_frames(sim, frames, width=240, height=180)
-    size = write_gif(images, path, fps=25.0)  # 100 Hz snapshots at 25 fps: 4x slow motion
-    return {'path': path, 'frames': len(images), 'bytes': size, 'slow_motion': 4.0}
+    images = render_frames(sim, result.frames_qpos, width=240, height=180)
+    snapshot_hz = result.frame_rate_hz
+    for colors, stride in ((64, 1), (40, 1), (64, 2), (40, 2), (32, 3)):
+        size = write_gif(images[::stride], path, fps=25.0 / stride, colors=colors)
+        if size <= GIF_MAX_BYTES:
+            break
+    return {'path': path, 'frames': len(images[::stride]), 'bytes': size, 'colors': colors,
+            'slow_motion': snapshot_hz / 25.0}
 
 
 def _finite_or_null(value):

@@ -19,16 +19,16 @@ from bcr_hop_planner.sim.mujoco_model import SimModel
 
 
 def render_frames(sim: SimModel, frames_qpos: np.ndarray, width: int = 320,
-                  height: int = 240, distance: float = 0.9, azimuth: float = 150.0,
+                  height: int = 240, distance: float = 1.0, azimuth: float = 150.0,
                   elevation: float = -12.0) -> list[np.ndarray]:
-    """Render each qpos snapshot with a camera that follows the COM horizontally.
+    """Render each qpos snapshot with a fixed camera aimed at the mean COM of the snapshots.
 
     Args:
         sim: The simulated robot.
         frames_qpos: (N, nq) MuJoCo qpos snapshots.
         width: Image width [px].
         height: Image height [px].
-        distance: Camera distance to the COM [m].
+        distance: Camera distance to the aim point [m].
         azimuth: Camera azimuth [deg].
         elevation: Camera elevation [deg].
 
@@ -49,13 +49,19 @@ def render_frames(sim: SimModel, frames_qpos: np.ndarray, width: int = 320,
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.distance, camera.azimuth, camera.elevation = distance, azimuth, elevation
+    centres = []
+    for qpos in frames_qpos:     # a fixed camera on the mean COM: static background, small GIF
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(sim.model, data)
+        mujoco.mj_comPos(sim.model, data)
+        centres.append(data.subtree_com[sim.root_body_id].copy())
+    centre = np.mean(centres, axis=0) if centres else np.zeros(3)
+    camera.lookat[:] = [centre[0], centre[1], 0.2]
     images = []
     try:
         for qpos in frames_qpos:
             data.qpos[:] = qpos
             mujoco.mj_forward(sim.model, data)
-            com = data.subtree_com[sim.root_body_id]
-            camera.lookat[:] = [com[0], com[1], 0.18]
             renderer.update_scene(data, camera)
             images.append(renderer.render().copy())
     finally:

@@ -313,16 +313,18 @@ class _Sequencer:
     def after_tick(self, out, t: float) -> None:
         """Book-keep one node tick at sim time ``t`` (before its physics period)."""
         loop, monitor = self.loop, self.loop.monitor
+        if self.active and (out.new_plan or out.plan is None or out.rejections):
+            self.hops.append(monitor.end(loop.data))
+            self.active = False
+            self.fell = self.fell or self.hops[-1].fell
         for rejection in out.rejections:   # a goal the node refused is a failed hop
-            name, goal = self.goals[min(self.next_goal, len(self.goals) - 1)]
+            if self.next_goal >= len(self.goals):
+                break
+            name, goal = self.goals[self.next_goal]
             monitor.begin(loop.data, self.next_goal, name, goal, self.params, np.zeros(3),
                           np.zeros(0), plan_error=f'{rejection.reason}: {rejection.message}')
             self.hops.append(monitor.end(loop.data))
             self.next_goal += 1
-        if self.active and (out.new_plan or out.plan is None):
-            self.hops.append(monitor.end(loop.data))
-            self.active = False
-            self.fell = self.fell or self.hops[-1].fell
         if out.new_plan and self.next_goal < len(self.goals):
             name, goal = self.goals[self.next_goal]
             monitor.begin(loop.data, self.next_goal, name, goal, self.params,
