@@ -69,12 +69,12 @@ class HopTarget:
 
 # forward, backward, lateral, diagonal, a turn, in place (absolute landing poses).
 DEFAULT_SEQUENCE = (
-    HopTarget(0.08, 0.0, 0.0),
+    HopTarget(0.05, 0.0, 0.0),
     HopTarget(0.02, 0.0, 0.0),
-    HopTarget(0.02, 0.06, 0.0),
-    HopTarget(0.08, 0.12, 0.0),
-    HopTarget(0.08, 0.12, 0.4),
-    HopTarget(0.08, 0.12, 0.4),
+    HopTarget(0.02, 0.04, 0.0),
+    HopTarget(0.06, 0.08, 0.0),
+    HopTarget(0.06, 0.08, 0.3),
+    HopTarget(0.06, 0.08, 0.3),
 )
 
 

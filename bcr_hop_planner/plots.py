@@ -591,6 +591,60 @@ def plot_top_view(series: Series, path: Path) -> Path:
     return path
 
 
+def plot_overview(series: Series, path: Path) -> Path:
+    """One figure for a README: x and y against time, COM height, and the top view."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Polygon
+    figure = Figure(figsize=(13.0, 7.5), dpi=100, layout='constrained')
+    FigureCanvasAgg(figure)
+    grid = figure.add_gridspec(3, 2, width_ratios=(1.6, 1.0))
+    for row, (index, label) in enumerate(((0, 'x'), (1, 'y'))):
+        axis = figure.add_subplot(grid[row, 0])
+        _shade_flight(axis, series)
+        axis.plot(series.t, series.com_reference[:, index], label='COM (plan)', lw=1.6)
+        axis.plot(series.t, series.zmp_reference[:, index], label='ZMP (plan)', lw=1.1)
+        if series.left_sole is not None:
+            axis.plot(series.t, series.left_sole[:, index], label='left sole (IK)', lw=1.0)
+            axis.plot(series.t, series.right_sole[:, index], label='right sole (IK)', lw=1.0)
+        axis.set_ylabel(f'{label} [m]')
+        axis.grid(True, alpha=0.3)
+        if row == 0:
+            axis.legend(loc='best', fontsize=7, ncol=5)
+            axis.set_title('COM, ZMP and soles')
+    axis = figure.add_subplot(grid[2, 0])
+    _shade_flight(axis, series)
+    axis.plot(series.t, series.com_reference[:, 2], lw=1.6, label='COM z (plan)')
+    if series.com_fk is not None:
+        axis.plot(series.t, series.com_fk[:, 2], '--', lw=1.0, label='COM z (IK)')
+    axis.set_ylabel('COM z [m]')
+    axis.set_xlabel('time [s]')
+    axis.grid(True, alpha=0.3)
+    axis.legend(loc='best', fontsize=7)
+    top = figure.add_subplot(grid[:, 1])
+    if series.left_sole is not None:
+        for k in [0] + [span.landing for span in hop_spans(series)]:
+            if k >= series.t.size:
+                continue
+            for sole, yaw, colour in ((series.left_sole, series.left_sole_yaw, 'tab:green'),
+                                      (series.right_sole, series.right_sole_yaw, 'tab:red')):
+                top.add_patch(Polygon(sole_corners(sole[k], yaw[k], series.feet), closed=True,
+                                      alpha=0.2, fc=colour, ec=colour))
+    top.plot(series.zmp_reference[:, 0], series.zmp_reference[:, 1], '.', ms=1.5,
+             color='tab:orange', label='ZMP (plan)')
+    top.plot(series.com_reference[:, 0], series.com_reference[:, 1], lw=1.2, color='tab:blue',
+             label='COM (plan)')
+    top.set_aspect('equal', adjustable='datalim')
+    top.autoscale_view()
+    top.set_xlabel('x [m]')
+    top.set_ylabel('y [m]')
+    top.grid(True, alpha=0.3)
+    top.legend(loc='best', fontsize=8)
+    top.set_title('Top view: footprints at each landing, ZMP path')
+    figure.savefig(path)
+    return path
+
+
 def write_plots(series: Series, out_dir: Path | str, prefix: str = 'demo_') -> list[Path]:
     """Write every plot as PNG into ``out_dir`` (created) and return the paths."""
     out_dir = Path(out_dir)
@@ -601,6 +655,7 @@ def write_plots(series: Series, out_dir: Path | str, prefix: str = 'demo_') -> l
         plot_vertical_acceleration(series, out_dir / f'{prefix}vertical_acceleration.png'),
         plot_trunk_pitch(series, out_dir / f'{prefix}trunk_pitch.png'),
         plot_top_view(series, out_dir / f'{prefix}top_view.png'),
+        plot_overview(series, out_dir / f'{prefix}overview.png'),
     ]
 
 
@@ -723,7 +778,7 @@ def format_hop_table(rows: Sequence[HopRow]) -> str:
         where = '-' if goal is None else f'{goal.x:+.3f},{goal.y:+.3f}, {goal.yaw:+.2f}'
         lines.append(
             f'{m.index + 1:>3} {describe_goal(goal, previous):<16} {where:<24} '
-            f'{1e3 * m.landing_com_error_ref:>9.2f}/{1e3 * m.landing_com_error_fk:<10.2f} '
+            f'{1e3 * m.landing_com_error_ref:>9.3f}/{1e3 * m.landing_com_error_fk:<10.3f} '
             f'{1e3 * m.min_zmp_margin:>19.2f} {m.max_angular_momentum:>23.4f} '
             f'{row.ik_ms_p50:>7.2f}/{row.ik_ms_p99:<7.2f} {row.ticks_late:>5}')
         previous = goal if goal is not None else previous

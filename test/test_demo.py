@@ -66,7 +66,7 @@ def test_the_demo_records_every_topic_and_writes_table_and_plots(demo):
     assert len(rows) == result.hops_completed, table
     assert 'IK p50/p99 [ms]' in table and 'min ZMP margin' in table
     assert table.splitlines()[0] in text
-    assert len(result.plots) == 5
+    assert len(result.plots) == 6
     for path in result.plots:
         assert path.parent == result.out_dir and path.name.startswith('demo_')
         assert path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 10_000
@@ -90,8 +90,9 @@ def test_plot_command_writes_the_plots_of_a_bag(tmp_path, capsys):
     assert cli_main(['plot', str(GOLDEN), '--out', str(tmp_path)]) == 0
     out = capsys.readouterr().out
     names = sorted(path.name for path in tmp_path.glob('*.png'))
-    assert names == ['demo_com_height.png', 'demo_com_zmp_feet_xy.png', 'demo_top_view.png',
-                     'demo_trunk_pitch.png', 'demo_vertical_acceleration.png']
+    assert names == ['demo_com_height.png', 'demo_com_zmp_feet_xy.png', 'demo_overview.png',
+                     'demo_top_view.png', 'demo_trunk_pitch.png',
+                     'demo_vertical_acceleration.png']
     assert len([line for line in out.splitlines() if re.match(r'\s+\d+ ', line)]) == 2
 
 
