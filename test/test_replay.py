@@ -105,3 +105,24 @@ def test_replay_refuses_a_bag_without_clock_and_bad_overrides(tmp_path):
         parse_overrides(['hop.T2=0.3'])
     assert parse_overrides(['hop.T2:=0.32', 'hop.q:=[1.0, 2.0]', 'world_frame:=map']) == {
         'hop.T2': 0.32, 'hop.q': [1.0, 2.0], 'world_frame': 'map'}
+
+
+def test_record_writes_a_standard_bag_with_the_given_parameters(tmp_path):
+    import subprocess
+    import sys
+    from rosbags.highlevel import AnyReader
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / 'recorded'
+    result = subprocess.run(
+        [sys.executable, '-m', 'bcr_hop_planner.cli', 'record', '--out', str(out),
+         '--duration', '0.5', '--discovery', '0.2', '--params-file',
+         str(root / 'config' / 'planner.yaml')],
+        cwd=root, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert f'wrote {out}' in result.stdout
+    bag = read_bag(out)
+    assert 'hop.T2' in bag.custom_data['bcr_hop/parameters_yaml']
+    with AnyReader([out]) as reader:
+        assert {c.topic for c in reader.connections} == {
+            '/clock', '/hop_goals', '/hop_goal', '/com_state', '/joint_states', '/com_reference',
+            '/zmp_reference', '/base_pose', '/zmp_markers', '/diagnostics'}
