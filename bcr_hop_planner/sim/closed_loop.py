@@ -608,15 +608,16 @@ def format_table(hops: Sequence[HopMetrics]) -> str:
     """The per-hop table printed by ``bcr-hop sim``."""
     header = (f'{"#":>2} {"hop":<10} {"goal x,y [m], yaw [rad]":<24} {"flight plan":>11} '
               f'{"flight sim":>10} {"landing err":>11} {"max tilt":>8} {"min ZMP":>8} '
-              f'{"non-sole":>8} {"fell":>4}')
+              f'{"CoP@edge":>8} {"non-sole":>8} {"fell":>4}')
     units = (f'{"":>2} {"":<10} {"":<24} {"[s]":>11} {"[s]":>10} {"[mm]":>11} {"[deg]":>8} '
-             f'{"[mm]":>8} {"":>8} {"":>4}')
+             f'{"[mm]":>8} {"[%]":>8} {"":>8} {"":>4}')
     lines = [header, units]
     for hop in hops:
         goal = f'{hop.goal_x:+.3f},{hop.goal_y:+.3f},{hop.goal_yaw:+.2f}'
+        margin = round(1000 * hop.min_zmp_margin, 1) + 0.0   # no '-0.0'
         lines.append(
             f'{hop.index:>2} {hop.name:<10} {goal:<24} {hop.flight_time_planned:>11.3f} '
             f'{hop.flight_time_measured:>10.3f} {1000 * hop.landing_error:>11.1f} '
-            f'{hop.max_tilt_deg:>8.1f} {1000 * hop.min_zmp_margin:>8.1f} '
+            f'{hop.max_tilt_deg:>8.1f} {margin:>8.1f} {100 * hop.zmp_edge_fraction:>8.0f} '
             f'{"yes" if hop.non_sole_contact else "no":>8} {"yes" if hop.fell else "no":>4}')
     return '\n'.join(lines)

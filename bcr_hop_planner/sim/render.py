@@ -19,7 +19,7 @@ from bcr_hop_planner.sim.mujoco_model import SimModel
 
 
 def render_frames(sim: SimModel, frames_qpos: np.ndarray, width: int = 320,
-                  height: int = 240, distance: float = 1.0, azimuth: float = 150.0,
+                  height: int = 240, distance: float = 1.15, azimuth: float = 150.0,
                   elevation: float = -12.0) -> list[np.ndarray]:
     """Render each qpos snapshot with a fixed camera aimed at the mean COM of the snapshots.
 
@@ -56,7 +56,7 @@ def render_frames(sim: SimModel, frames_qpos: np.ndarray, width: int = 320,
         mujoco.mj_comPos(sim.model, data)
         centres.append(data.subtree_com[sim.root_body_id].copy())
     centre = np.mean(centres, axis=0) if centres else np.zeros(3)
-    camera.lookat[:] = [centre[0], centre[1], 0.2]
+    camera.lookat[:] = [centre[0], centre[1], 0.24]
     images = []
     try:
         for qpos in frames_qpos:
