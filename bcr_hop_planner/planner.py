@@ -296,7 +296,8 @@ class HopPlan:
             left, right = self._transforms_end
             return PlanSample(
                 t, 'settled', parts['com'], np.zeros(3), np.zeros(3), parts['zmp'], left,
-                right, True, True, self.goal.yaw, 1.0, 0.0, self._polygon_landing)
+                right, True, True, self._start_yaw + self._yaw_change, 1.0, 0.0,
+                self._polygon_landing)
         pos, vel, acc = self._com(t)
         w_w0, w_a = self._weights(t)
         yaw = self._start_yaw + self._yaw_change * blend(t / p.T)[0]
