@@ -337,7 +337,9 @@ class SimModel:
         self._pin_idx_q = pin_idx_q
         self._pin_idx_v = pin_idx_v
         self._rotation_trunk_in_base = np.array(trunk_frame.placement.rotation)
-        self._geom_names = tuple(model.geom(i).name for i in range(model.ngeom))
+        self._geom_names = tuple(  # URDF collision geoms have no name: use their body's
+            model.geom(i).name or f'{model.body(int(model.geom_bodyid[i])).name}/geom{i}'
+            for i in range(model.ngeom))
 
     # ---- state maps ------------------------------------------------------------------------
     def qpos_from_pin(self, q: np.ndarray) -> np.ndarray:
@@ -475,7 +477,7 @@ class SimModel:
                 continue
             other = geoms[1] if geoms[0] == self.floor_geom_id else geoms[0]
             if other not in forces:
-                others.add(self._geom_names[other] or f'geom{other}')
+                others.add(self._geom_names[other])
                 continue
             mujoco.mj_contactForce(self.model, data, index, wrench)
             normal = float(wrench[0])
