@@ -44,7 +44,7 @@ from bcr_hop_planner.horizontal import BcrSystem, bcr_system, polygon_halfplanes
 from bcr_hop_planner.horizontal import correct_constrained, relax_constrained
 from bcr_hop_planner.rkg import gill_prefix_maps
 from bcr_hop_planner.sample import PlanSample, sole_transform
-from bcr_hop_planner.vertical import plan_vertical, poly_grid, VerticalProfile
+from bcr_hop_planner.vertical import plan_vertical, poly_on_grid, VerticalProfile
 
 _EMPTY_POLYGON = np.zeros((0, 2))
 
@@ -351,8 +351,9 @@ def _w2_half(coeffs: tuple, h: float, n: int, ground: float, g: float) -> np.nda
     force, and with it the horizontal force m w^2 (x - xZ), is zero. (The default profile
     never gets there.)
     """
-    s = np.arange(2 * n + 1) * (0.5 * h)
-    return np.maximum((poly_grid(coeffs, s, 2) + g) / (poly_grid(coeffs, s, 0) - ground), 0.0)
+    w2 = (poly_on_grid(coeffs, h * n, 2 * n, 2) + g) / (poly_on_grid(coeffs, h * n, 2 * n, 0)
+                                                       - ground)
+    return np.maximum(w2, 0.0)
 
 
 def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),

@@ -13,9 +13,9 @@ Gill's fourth-order method (Butcher tableau with sqrt(2)-based coefficients)::
 ``xZ(t) = p (1 - e(t)) + r e(t)``, is linear in the augmented state ``(x, v, p, r)``, so one
 Gill step is a 4x4 matrix ``S_n``, built for all steps at once with numpy, and the state at
 every grid point is a prefix product ``P_n = S_{n-1} ... S_0`` applied to the initial state.
-The prefix products are computed by a log-depth scan. Because x and y share w^2(t) and e(t),
-the same maps serve both axes, and the end state is an affine function of the ZMP parameters,
-which the landing correction uses without integrating again.
+The prefix products are computed by a blocked log-depth scan. Because x and y share w^2(t)
+and e(t), the same maps serve both axes, and the end state is an affine function of the ZMP
+parameters, which the landing correction uses without integrating again.
 """
 
 from __future__ import annotations
@@ -123,13 +123,40 @@ def gill_prefix_maps(h, w2_half: np.ndarray, e_half: np.ndarray) -> np.ndarray:
     k3 = a2 @ (eye + A31 * k1 + A32 * k2)
     k4 = a4 @ (eye + A42 * k2 + A43 * k3)
     steps = eye + k1 / 6.0 + B2 * k2 + B3 * k3 + k4 / 6.0
-    # inclusive prefix scan: steps[k] <- S_k ... S_0 (Hillis-Steele, log2(N) batched products)
-    offset = 1
     n = steps.shape[-3]
-    while offset < n:
-        steps[..., offset:, :, :] = steps[..., offset:, :, :] @ steps[..., :-offset, :, :]
-        offset *= 2
+    prefix = _prefix_products(steps)
     out = np.empty(batch + (n + 1, 4, 4))
     out[..., 0, :, :] = eye
-    out[..., 1:, :, :] = steps
+    out[..., 1:, :, :] = prefix
     return out
+
+
+def _scan(mats: np.ndarray) -> np.ndarray:
+    """Inclusive Hillis-Steele scan along axis -3 in place: mats[k] <- mats[k] ... mats[0]."""
+    offset = 1
+    n = mats.shape[-3]
+    while offset < n:
+        mats[..., offset:, :, :] = mats[..., offset:, :, :] @ mats[..., :-offset, :, :]
+        offset *= 2
+    return mats
+
+
+def _prefix_products(steps: np.ndarray) -> np.ndarray:
+    """Return S_k ... S_0 for every k (axis -3), by a blocked two-level scan.
+
+    The steps are split into about sqrt(N) blocks (padded with identities), scanned inside
+    each block, the block totals scanned, and each block multiplied by the product of the
+    blocks before it: about 2 log2(sqrt(N)) + 1 batched 4x4 products instead of log2(N) on
+    full-length arrays.
+    """
+    batch = steps.shape[:-3]
+    n = steps.shape[-3]
+    size = max(1, int(math.ceil(math.sqrt(n))))
+    blocks = -(-n // size)
+    padded = np.empty(batch + (blocks * size, 4, 4))
+    padded[..., :n, :, :] = steps
+    padded[..., n:, :, :] = np.eye(4)
+    grid = _scan(padded.reshape(batch + (blocks, size, 4, 4)))
+    totals = _scan(grid[..., -1, :, :].copy())
+    grid[..., 1:, :, :, :] = grid[..., 1:, :, :, :] @ totals[..., :-1, None, :, :]
+    return grid.reshape(batch + (blocks * size, 4, 4))[..., :n, :, :]

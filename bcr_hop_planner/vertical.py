@@ -92,6 +92,27 @@ def poly_grid(coeffs: np.ndarray, s: np.ndarray, deriv: int) -> np.ndarray:
     return out
 
 
+_MAX_COEFFS = 16
+
+
+@functools.lru_cache(maxsize=128)
+def _vandermonde(h: float, n: int, deriv: int) -> np.ndarray:
+    """(n + 1, _MAX_COEFFS) matrix: V @ c = deriv-th derivative of sum c_k s^k at s = k h / n."""
+    s = np.arange(n + 1) * (h / n)
+    v = np.zeros((n + 1, _MAX_COEFFS))
+    for k in range(deriv, _MAX_COEFFS):
+        factor = math.prod(range(k - deriv + 1, k + 1))
+        v[:, k] = factor * s ** (k - deriv)
+    v.setflags(write=False)
+    return v
+
+
+def poly_on_grid(coeffs, h: float, n: int, deriv: int) -> np.ndarray:
+    """Evaluate a polynomial's deriv-th derivative at s = k h / n, k = 0..n (cached basis)."""
+    c = np.asarray(coeffs, dtype=float)
+    return _vandermonde(h, n, deriv)[:, :c.size] @ c
+
+
 @dataclass(frozen=True)
 class VerticalProfile:
     """Piecewise-polynomial z(t) of one hop, absolute heights in the world [m].
@@ -225,13 +246,11 @@ def plan_vertical(z0: float, vz0: float, az0: float, params: HopParams,
         c3 = quintic_hermite(z2, vz2, -g, zT, vzT, 0.0, h3)
         c1, u1 = _enforce_bound(c1, 0.0, h1, params, u0)
         c3, u3 = _enforce_bound(c3, T2, h3, params, u0)
-    grid1 = np.arange(_N_CHECK + 1) * (h1 / _N_CHECK)
-    grid3 = np.arange(_N_CHECK + 1) * (h3 / _N_CHECK)
     if params.vertical_mode == 'paper':
-        u1 = poly_grid(c1, np.arange(_N_VERIFY + 1) * (h1 / _N_VERIFY), 2) + g
-        u3 = poly_grid(c3, np.arange(_N_VERIFY + 1) * (h3 / _N_VERIFY), 2) + g
-    min_height = min(float(np.min(poly_grid(c1, grid1, 0))) - ground_takeoff,
-                     float(np.min(poly_grid(c3, grid3, 0))) - ground_landing)
+        u1 = poly_on_grid(c1, h1, _N_VERIFY, 2) + g
+        u3 = poly_on_grid(c3, h3, _N_VERIFY, 2) + g
+    min_height = min(float(np.min(poly_on_grid(c1, h1, _N_CHECK, 0))) - ground_takeoff,
+                     float(np.min(poly_on_grid(c3, h3, _N_CHECK, 0))) - ground_landing)
     if min_height <= 0.0:
         raise InfeasibleGoal(
             f'the vertical profile takes the COM to or below the ground (min height '
@@ -298,7 +317,7 @@ def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: 
     bound = _phase_bound(s, h, params, takeoff, u0)
     c = np.zeros(6 + _BUMP_DEGREE)
     c[:len(coeffs)] = coeffs
-    u_q = poly_grid(coeffs, s, 2) + g
+    u_q = poly_on_grid(coeffs, h, _N_VERIFY, 2) + g
     basis, phi, pinv = _bump_basis(h, _N_VERIFY, _BUMP_DEGREE)
     dev = u_q - float(np.mean(u_q))
     d = -(pinv @ dev)

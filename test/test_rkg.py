@@ -78,3 +78,17 @@ def test_constant_zmp_is_an_equilibrium():
     # x = p = r: the COM stays on the ZMP
     assert maps[-1, :2] @ np.array([0.03, 0.0, 0.03, 0.03]) == pytest.approx([0.03, 0.0],
                                                                               abs=1e-14)
+
+
+def test_prefix_products_match_a_sequential_loop_for_any_step_count():
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 3, 7, 10, 37, 100, 101):
+        w2 = rng.uniform(10.0, 80.0, size=2 * n + 1)
+        e = rng.uniform(0.0, 1.0, size=2 * n + 1)
+        maps = gill_prefix_maps(0.01, w2, e)
+        single = [gill_prefix_maps(0.01, w2[2 * k:2 * k + 3], e[2 * k:2 * k + 3])[1]
+                  for k in range(n)]
+        product = np.eye(4)
+        for k in range(n):
+            product = single[k] @ product
+            assert np.allclose(maps[k + 1], product, atol=1e-12), (n, k)
