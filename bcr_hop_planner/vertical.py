@@ -5,11 +5,14 @@ Flight (T1, T2) is ballistic (eq. 9-12). Two profiles for the support phases:
 * ``paper``: the literal quartics of the paper. Phase 1 meets z(0), z'(0), z(T1), z'(T1) and
   z''(T1) = -g; phase 3 meets z(T2), z'(T2), z''(T2) = -g, z(T) and z'(T). They reproduce the
   paper and may need the feet to pull (z'' + g < 0); that is reported, not raised.
-* ``default``: never pulls. Each support phase is a quintic Hermite polynomial that also meets
-  the accelerations (z''(0) = measured start acceleration, z''(T1) = z''(T2) = -g, z''(T) = 0),
-  so z is C2 everywhere. If the quintic violates the force bound below, a bump
-  ``s^3 (h - s)^3 (d0 + d1 s + d2 s^2)`` (which leaves all six boundary values untouched) is added,
-  with ``d`` chosen by a small QP (minimum norm subject to the bound, sampled densely).
+* ``default``: never pulls. Each support phase is a degree-9 polynomial: the quintic Hermite
+  polynomial that meets z, z', z'' at both ends (z''(0) = the measured start acceleration,
+  z''(T1) = z''(T2) = -g, z(T) = zT, z'(T) = vzT, z''(T) = 0; so z is C2 everywhere) plus
+  four bumps ``s^3 (h - s)^3 (s/h)^j``, j = 0..3, which leave those six values untouched. The
+  bumps make u = z'' + g as flat as possible (least squares on the grid: a flat u keeps
+  w^2(t) near the constant omega of the BCR closed form). The force bound below is verified
+  on ``_N_VERIFY`` points per phase; if it fails, the same objective is minimised by a QP
+  (OSQP) with the bound as constraints, sampled, with a growing safety, and verified again.
 
 Force bound of the default profile (``u = z'' + g``, proportional to the vertical ground force):
 ``u(t) >= fz_margin * min(1, d(t) / (fz_window * h))`` where ``d(t)`` is the time to the nearest
