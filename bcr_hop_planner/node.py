@@ -89,10 +89,9 @@ class HopPlannerNode(Node):
         self._trajectories: Optional[tuple] = None
         self._sampler: Optional[PolylineSampler] = None
         self._markers = ros_messages.ZmpMarkers(config.world_frame, TRAJECTORY_RESEND_S)
-        self._msg_joint_state = JointState()
-        self._msg_com = PointStamped()
-        self._msg_zmp = PointStamped()
-        self._msg_base = PoseStamped()
+        self._raw_joint_state = ros_messages.RawJointState(robot.joint_names)
+        self._raw_point = ros_messages.RawPointStamped(config.world_frame)
+        self._raw_pose = ros_messages.RawPoseStamped(config.world_frame)
         self._timing = _TimingWindow()
         self._last_start: Optional[float] = None
         self._late_ticks = 0
@@ -321,19 +320,17 @@ class HopPlannerNode(Node):
         return out
 
     def _publish(self, out: TickOutput, stamp_ns: int) -> None:
-        frame = self._frame
-        messages = ros_messages
+        # Pre-serialized (CDR) messages: rclpy's Python-to-C conversion of a message costs
+        # 3-10x more than the DDS write (measured); see ros_messages.RawJointState.
         sample = out.sample
-        self.pub_joint_states.publish(messages.fill_joint_state(
-            self._msg_joint_state, stamp_ns, out.joint_names, out.joint_positions,
-            out.joint_velocities))
-        self.pub_com.publish(messages.fill_point_stamped(
-            self._msg_com, stamp_ns, frame, sample.com_position_in_world))
-        self.pub_zmp.publish(messages.fill_point_stamped(
-            self._msg_zmp, stamp_ns, frame, sample.zmp_in_world))
-        self.pub_base.publish(messages.fill_pose_stamped(
-            self._msg_base, stamp_ns, frame, out.base_position_in_world,
-            out.base_quaternion_in_world))
+        if out.joint_names != self._raw_joint_state.names:  # a new robot model
+            self._raw_joint_state = ros_messages.RawJointState(out.joint_names)
+        self.pub_joint_states.publish(self._raw_joint_state.encode(
+            stamp_ns, out.joint_positions, out.joint_velocities))
+        self.pub_com.publish(self._raw_point.encode(stamp_ns, sample.com_position_in_world))
+        self.pub_zmp.publish(self._raw_point.encode(stamp_ns, sample.zmp_in_world))
+        self.pub_base.publish(self._raw_pose.encode(
+            stamp_ns, out.base_position_in_world, out.base_quaternion_in_world))
         if out.plan is not self._trajectory_plan:
             self._trajectory_plan = out.plan
             self._trajectories = None
@@ -349,7 +346,7 @@ class HopPlannerNode(Node):
                 self._sampler = None
         ground_z = 0.5 * (sample.transform_left_sole_to_world[2, 3]
                           + sample.transform_right_sole_to_world[2, 3])
-        self.pub_markers.publish(self._markers.build(
+        self.pub_markers.publish(self._markers.build_raw(
             stamp_ns, sample.com_position_in_world, sample.zmp_in_world,
             sample.support_polygon_in_world, ground_z, self._trajectories,
             None if self._trajectories is None else id(out.plan)))

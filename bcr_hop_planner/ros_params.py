@@ -377,4 +377,8 @@ PARAMS_FILE_HEADER = """\
 
 
 if __name__ == '__main__':
-    print(PARAMS_FILE_HEADER + params_yaml('/**'), end='')
+    import sys
+    if sys.argv[1:] == ['--table']:  # the README's parameter table
+        print(parameter_table_markdown())
+    else:
+        print(PARAMS_FILE_HEADER + params_yaml('/**'), end='')

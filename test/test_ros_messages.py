@@ -9,6 +9,7 @@ from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker
 
 from bcr_hop_planner import ros_messages as rm
@@ -23,10 +24,11 @@ def quaternion_of_yaw(yaw: float) -> tuple[float, float, float, float]:
 
 def test_stamps_round_trip_in_integer_nanoseconds():
     rng = np.random.default_rng(RNG_SEED)
-    for stamp in [0, 1, 999_999_999, 1_000_000_000, *rng.integers(0, 2**62, 20).tolist()]:
+    for stamp in [0, 1, 999_999_999, 1_000_000_000, *rng.integers(0, rm.MAX_STAMP_NS, 20).tolist()]:
         assert rm.ns_from_time(rm.time_from_ns(stamp)) == stamp
-    with pytest.raises(ConfigError, match='stamp'):
-        rm.time_from_ns(-1)
+    for bad in (-1, rm.MAX_STAMP_NS):
+        with pytest.raises(ConfigError, match='stamp'):
+            rm.time_from_ns(bad)
 
 
 def test_joint_state_has_names_positions_velocities_and_no_effort():
@@ -158,3 +160,52 @@ def test_diagnostics_have_level_name_and_string_values():
                                                           'zmp_margin_m': '0.01'}
     with pytest.raises(ConfigError, match='level'):
         rm.diagnostic_array(5, 'fatal', '', {})
+
+
+def same(raw: bytes, msg) -> bool:
+    """raw deserializes to msg (rclpy's own serializer leaves garbage in the CDR padding, so
+    bytes cannot be compared; NaNs are compared as NaNs)."""
+    decoded = deserialize_message(raw, type(msg))
+    reference = deserialize_message(serialize_message(msg), type(msg))  # float32 fields
+    return str(decoded) == str(reference)
+
+
+def test_raw_encoders_decode_to_the_same_messages():
+    rng = np.random.default_rng(RNG_SEED)
+    for count in (0, 1, 5, 20):
+        names = tuple(f'joint_{i}' * (i % 3 + 1) for i in range(count))  # varied lengths
+        raw = rm.RawJointState(names)
+        for _ in range(5):
+            stamp = int(rng.integers(0, rm.MAX_STAMP_NS))
+            positions, velocities = rng.normal(size=count), rng.normal(size=count)
+            assert same(raw.encode(stamp, positions, velocities),
+                        rm.joint_state(stamp, names, positions, velocities))
+    for frame in ('world', 'w', 'a_long_world_frame'):
+        point, pose = rm.RawPointStamped(frame), rm.RawPoseStamped(frame)
+        for _ in range(5):
+            stamp = int(rng.integers(0, rm.MAX_STAMP_NS))
+            xyz, quaternion = rng.normal(size=3), rng.normal(size=4)
+            assert same(point.encode(stamp, xyz), rm.point_stamped(stamp, frame, xyz))
+            assert same(point.encode(stamp, None), rm.point_stamped(stamp, frame, None))
+            assert same(pose.encode(stamp, xyz, quaternion),
+                        rm.pose_stamped(stamp, frame, xyz, quaternion))
+    with pytest.raises(ConfigError, match='positions'):
+        rm.RawJointState(('a',)).encode(0, np.zeros(2), np.zeros(2))
+
+
+def test_raw_markers_match_the_message_path_on_every_kind_of_tick():
+    rng = np.random.default_rng(RNG_SEED)
+    polygon = np.array([[0.0, -0.1], [0.1, -0.1], [0.1, 0.1], [0.0, 0.1]])
+    paths = (rng.normal(size=(10, 3)), rng.normal(size=(4, 3)))
+    raw_builder, msg_builder = rm.ZmpMarkers('world'), rm.ZmpMarkers('world')
+    stamp = 10**9
+    for tick in range(40):
+        stamp += 2_000_000
+        com = rng.normal(size=3)
+        flight = 10 <= tick < 20
+        zmp = None if flight else rng.normal(size=3)
+        shape = np.zeros((0, 2)) if flight else polygon
+        key = None if tick < 5 else 1
+        args = (stamp, com, zmp, shape, 0.0, None if key is None else paths, key)
+        raw = raw_builder.build_raw(*args)
+        assert same(raw, msg_builder.build(*args)), f'tick {tick}'
