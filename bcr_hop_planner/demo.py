@@ -13,13 +13,16 @@ Inputs, and why replay reproduces them exactly:
   by one on ``/hop_goal`` while hopping, each when fewer than two goals are queued (read from
   a ``/diagnostics`` stamped after the previous goal took effect; diagnostics come at every
   tick in the demo). Hops chain without stopping.
-- COM state (``/com_state``, Odometry): the node's own ``/com_reference`` of tick ``k``,
-  extrapolated by two ticks with its finite-difference velocity, stamped ``t_{k+2}``.
-- Every input is sent after tick ``k``'s outputs arrived and before ``/clock`` advances, stamped
-  ``t_{k+2}`` (the node applies an input at the first tick at or after its stamp), and the
-  driver waits for the reliable inputs' acknowledgements. So the node has taken each input
-  before the tick that applies it, and an in-process replay that feeds the same bytes at the
-  same points gives the same outputs.
+- COM state (``/com_state``, Odometry): the node's own ``/com_reference`` of tick ``k`` (the
+  last tick of a step), extrapolated to its stamp ``t_{k+N+1}`` with its finite-difference
+  velocity.
+- ``/clock`` advances ``N = clock_step_ticks`` control periods per message (default 5: the node
+  runs five ticks per message, which keeps the lockstep faster than real time). Every input is
+  sent after the outputs of the last tick ``k`` of a step arrived and before ``/clock``
+  advances, stamped ``t_{k+N+1}`` (the node applies an input at the first tick at or after its
+  stamp, so one whole step after the next), and the driver waits for the reliable inputs'
+  acknowledgements. So the node has taken each input before the tick that applies it, and an
+  in-process replay that feeds the same bytes at the same points gives the same outputs.
 """
 
 from __future__ import annotations
@@ -49,7 +52,6 @@ from bcr_hop_planner.exceptions import BagError, BcrError
 
 NS_PER_S = 1_000_000_000
 T0_NS = NS_PER_S  # first sim time [ns]; never 0 (a zero stamp means "now")
-INPUT_LEAD_TICKS = 2  # inputs sent after tick k are stamped t_{k+2}
 
 
 @dataclass(frozen=True)
@@ -111,6 +113,8 @@ class DemoSettings:
         first_batch: Goals sent together on /hop_goals at the start (the rest on /hop_goal).
         settle_s: Sim time recorded after the last hop ended [s].
         timeout_s: Longest wall time for one tick's outputs [s].
+        clock_step_ticks: Control periods per /clock message (the node runs that many ticks
+            per message; the driver then sends its inputs), >= 1.
         plots: Write the PNG plots.
         com_feedback: Publish /com_state (the node's COM reference fed back); without it the
             node plans every hop from its own reference state (estimate 'none').
@@ -124,6 +128,7 @@ class DemoSettings:
     first_batch: int = 3
     settle_s: float = 0.2
     timeout_s: float = 20.0
+    clock_step_ticks: int = 5
     plots: bool = True
     com_feedback: bool = True
     topics_recorded: Optional[tuple[str, ...]] = None
@@ -296,6 +301,9 @@ def run_demo(out_dir: Optional[Path | str] = None, settings: DemoSettings = Demo
     values = flat_parameters(params_file.read_text('utf8'))
     values.update(settings.overrides)
     rate = int(values.get('control_rate_hz', 500))
+    step = settings.clock_step_ticks
+    if isinstance(step, bool) or not isinstance(step, int) or step < 1:
+        raise BagError(f'clock_step_ticks must be an integer >= 1, got {step=}')
     if settings.diagnostics_every_tick:
         values['diagnostics_rate_hz'] = float(rate)
     extra = dict(settings.overrides)
@@ -437,6 +445,7 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
     n_goals = len(sequence)
     max_ticks = int(rate * (n_goals * (hop_T + 0.5) + 3.0))
     settle_ticks = int(round(settings.settle_s * rate))
+    step = settings.clock_step_ticks
     dt_s = 1.0 / rate
     sent = 0
     last_sent_in = 0  # stamp of the last goal sent: wait for a later queue length
@@ -449,7 +458,7 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
         clock = Clock(clock=_stamp(t_k))
         driver.step(t_k, clock, lambda t_k=t_k: driver.outputs_at(t_k, wait_for),
                     timeout_s=settings.timeout_s)
-        stamp_in = tick_stamp_ns(T0_NS, k + INPUT_LEAD_TICKS, rate)
+        stamp_in = tick_stamp_ns(T0_NS, k + step + 1, rate)
         diag = listener.diagnostics
         queued = int(diag.get('queue_length', '0'))
         if sent == 0:
@@ -481,8 +490,10 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
             odometry.pose.pose.orientation.w = 1.0
             linear = odometry.twist.twist.linear
             linear.x, linear.y, linear.z = velocity
-            driver.send('/com_state', odometry, t_k)
-            listener.com.pop(tick_stamp_ns(T0_NS, k - 2, rate), None)
+            # best effort on the node's side (sensor data QoS): no acknowledgement to wait for
+            driver.send('/com_state', odometry, t_k, ack_timeout_s=None)
+            for old in [stamp for stamp in listener.com if stamp < t_k - NS_PER_S // 10]:
+                del listener.com[old]
         hops_done = int(diag.get('hops_completed', '0'))
         rejected = int(diag.get('rejected_total', '0'))
         mode = diag.get('mode', '?')
@@ -498,7 +509,7 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
             show.show(f'[demo] stopping at the tick cap ({max_ticks} ticks) with {hops_done} '
                       f'hops done', force=True)
             break
-        k += 1
+        k += step
     show.show(f'[demo] t={(t_k - T0_NS) / NS_PER_S:6.3f} s  all {n_goals} goals handled: '
               f'{hops_done} hops done, {rejected} rejected', force=True)
     return {'ticks': k + 1, 'sim_s': (t_k - T0_NS) / NS_PER_S, 'hops_done': hops_done,
@@ -525,7 +536,8 @@ def _analyse(out_dir: Path, bag_path: Path, settings: DemoSettings, state: Mappi
     p99 = float(np.percentile(walls, 99)) if walls.size else float('nan')
     summary = (f'{state["ticks"]} ticks at {values.get("control_rate_hz")} Hz, '
                f'{state["sim_s"]:.3f} s of sim time in {wall:.1f} s wall '
-               f'(lockstep step clock->outputs p50 {p50:.2f} ms, p99 {p99:.2f} ms); '
+               f'(lockstep step of {settings.clock_step_ticks} ticks, clock->outputs p50 '
+               f'{p50:.2f} ms, p99 {p99:.2f} ms); '
                f'{state["hops_done"]} hops completed, {state["rejected"]} goals rejected')
     written: list[Path] = []
     if settings.plots:

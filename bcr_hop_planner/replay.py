@@ -144,8 +144,12 @@ class LockstepDriver:
                 f'ROS_DOMAIN_ID')
 
     def send(self, topic: str, message: Any, log_time_ns: int, record: bool = True,
-             ack_timeout_s: float = 2.0) -> None:
-        """Publish an input (message object or CDR bytes), log it and wait for its DDS ack."""
+             ack_timeout_s: Optional[float] = 2.0) -> None:
+        """Publish an input (message object or CDR bytes) and log it.
+
+        With ``ack_timeout_s`` set, wait until every reliable subscriber acknowledged it (the
+        message is then in the node's reader queue).
+        """
         publisher = self.publishers[topic]
         publisher.publish(message)
         if record:
@@ -153,7 +157,8 @@ class LockstepDriver:
                 self.recorder.write_raw(topic, log_time_ns, bytes(message))
             else:
                 self.recorder.write_sent(topic, log_time_ns, message)
-        publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=ack_timeout_s))
+        if ack_timeout_s is not None:
+            publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=ack_timeout_s))
 
     def step(self, clock_ns: int, message: Any, expected: Callable[[], bool],
              timeout_s: float = 10.0, record: bool = True) -> None:
@@ -349,7 +354,7 @@ def _run_events(recorded: Bag, planner: Any, driver: LockstepDriver,
         elif role == ROLE_INPUT and message.topic in counter_names:
             name = counter_names[message.topic]
             before = planner.received_counts[name]
-            driver.send(message.topic, message.raw, message.log_time_ns)
+            driver.send(message.topic, message.raw, message.log_time_ns, ack_timeout_s=None)
             driver.spin_until(lambda name=name, before=before:
                               planner.received_counts[name] > before,
                               timeout_s, f'the node to take in {message.topic}')

@@ -56,7 +56,8 @@ def test_the_demo_records_every_topic_and_writes_table_and_plots(demo):
     for spec in PLANNER_TOPICS:
         assert bag.count(spec.name) > 0, spec.name
     ticks = bag.count('/joint_states')
-    assert ticks == result.ticks == bag.count('/clock')
+    # the first /clock runs tick 0, each later one DemoSettings.clock_step_ticks (5) more
+    assert ticks == result.ticks == 1 + 5 * (bag.count('/clock') - 1)
     # diagnostics at every tick in the demo (IK time per tick for the table)
     assert bag.count('/diagnostics') == ticks
     with AnyReader([result.bag]) as reader:

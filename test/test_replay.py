@@ -34,8 +34,8 @@ def test_replaying_the_golden_bag_gives_the_recorded_outputs(golden_replay):
     for topic, row in rows.items():
         assert row.expected_count == row.actual_count == recorded.count(topic) > 0, table
         assert row.max_deviation <= 1e-9, table
-    # the replay ran one tick per recorded clock step
-    assert result.ticks == recorded.count('/clock') == recorded.count('/joint_states')
+    # the replay ran every tick of the recorded clock steps
+    assert result.ticks == recorded.count('/joint_states') > recorded.count('/clock')
 
 
 def test_the_replayed_bag_holds_the_inputs_exactly_as_recorded(golden_replay):

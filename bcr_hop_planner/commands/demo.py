@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--first-batch', type=int, default=3,
                         help='goals sent together on /hop_goals at the start; the others go '
                              'one by one on /hop_goal while hopping (default 3)')
+    parser.add_argument('--clock-step', type=int, default=5,
+                        help='control periods per /clock message (default 5)')
     parser.add_argument('--settle', type=float, default=0.2,
                         help='sim time recorded after the last hop [s] (default 0.2)')
     parser.add_argument('--topics', default=None,
@@ -50,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         sequence=sequence, params_file=args.params_file,
         overrides=parse_overrides(args.param),
         diagnostics_every_tick=args.diagnostics_rate == 'tick', settle_s=args.settle,
-        first_batch=args.first_batch,
+        first_batch=args.first_batch, clock_step_ticks=args.clock_step,
         plots=not args.no_plots, com_feedback=not args.no_com_feedback,
         topics_recorded=topics)
     result = run_demo(args.out, settings, progress=not args.quiet)

@@ -19,11 +19,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 1300000000
-    message_count: 4572
+    message_count: 3532
     path: bag.mcap
     starting_time:
       nanoseconds_since_epoch: 1000000000
-  message_count: 4572
+  message_count: 3532
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
@@ -31,7 +31,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 1000000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 651
+  - message_count: 131
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -100,7 +100,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 651
+  - message_count: 131
     topic_metadata:
       name: /com_state
       offered_qos_profiles:
