@@ -188,6 +188,20 @@ def test_two_hops_through_the_ros_node_in_sim_time_lockstep():
     assert result.timing['node_ticks'] == result.control_ticks
 
 
+def test_the_node_replans_from_a_pushed_state_and_lands_upright():
+    from bcr_hop_planner.sim.ros_sim import run_ros_sim
+    goals = [demo_goals()[0], ('in place', HopGoal(np.array([0.04, 0.0])))]
+    result = run_ros_sim(goals, pushes=[PushSpec(1, (0.0, 0.1, 0.0))], timeout=60.0)
+    (push,) = result.pushes
+    assert push['com_velocity_after'][1] > 0.05
+    assert len(result.hops) == 2
+    # the node planned the hop from the disturbed COM estimate it was sent
+    assert result.hops[1].start_com_velocity[1] == pytest.approx(
+        push['com_velocity_after'][1], abs=0.02)
+    for hop in result.hops:
+        _assert_hop_passes(hop)
+
+
 def test_cli_sim_json_has_the_per_hop_keys():
     from bcr_hop_planner.cli import main
     out = io.StringIO()
