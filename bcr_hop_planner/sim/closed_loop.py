@@ -3,21 +3,23 @@
 Per hop: the start state is *measured* in the simulator (whole-body COM position and velocity
 from MuJoCo's subtree COM of the root, the two soles from their boxes), the hop is planned from
 it with :func:`bcr_hop_planner.planner.plan_hop`, and at every control tick the weighted IK
-turns the plan sample into joint targets that the PD actuators track (the IK is re-seeded with
-the measured configuration at each hop start, then runs on its own reference inside the hop,
-as the ROS node does). Hops follow each other without stopping.
+turns the plan sample into a reference configuration that the actuators track (PD plus the
+inverse-dynamics feed-forward of :mod:`bcr_hop_planner.sim.tracking`). The IK runs on its own
+reference throughout, as the ROS node does (``resync=True`` re-seeds it with the measured
+configuration at each hop start instead). Hops follow each other without stopping.
 
 :class:`HopMonitor` measures each hop from the simulator alone (contacts, forces, poses), so it
 also serves the ROS driver (:mod:`bcr_hop_planner.sim.ros_sim`), where the node plans:
 
-- flight time: from the first instant with no sole contact to the first contact after it,
-  sampled at every physics step;
+- flight time: the longest interval without any sole contact, sampled at every physics
+  step (shorter ones are counted as bounces);
 - landing error: horizontal distance between the measured midpoint of the two soles and the
   goal's landing midpoint, at the end of the hop;
 - max trunk tilt (angle of the trunk z axis from the vertical), non-sole floor contacts;
 - min ZMP margin: signed distance of the centre of pressure of the sole normal forces to the
   edge of the support polygon (convex hull of the soles in contact), positive inside, over
-  the support ticks whose total normal force exceeds ``force_fraction`` x weight.
+  the support ticks whose total normal force exceeds ``force_fraction`` x weight, and the
+  fraction of those ticks with the CoP within 1 mm of the edge (a sole rolling on an edge).
 
 Nothing here reads a clock: simulated time is the only time.
 """
