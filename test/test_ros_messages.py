@@ -24,7 +24,8 @@ def quaternion_of_yaw(yaw: float) -> tuple[float, float, float, float]:
 
 def test_stamps_round_trip_in_integer_nanoseconds():
     rng = np.random.default_rng(RNG_SEED)
-    for stamp in [0, 1, 999_999_999, 1_000_000_000, *rng.integers(0, rm.MAX_STAMP_NS, 20).tolist()]:
+    randoms = rng.integers(0, rm.MAX_STAMP_NS, 20).tolist()
+    for stamp in [0, 1, 999_999_999, 1_000_000_000, rm.MAX_STAMP_NS - 1, *randoms]:
         assert rm.ns_from_time(rm.time_from_ns(stamp)) == stamp
     for bad in (-1, rm.MAX_STAMP_NS):
         with pytest.raises(ConfigError, match='stamp'):
