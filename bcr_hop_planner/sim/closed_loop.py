@@ -394,6 +394,8 @@ class ClosedLoopSim:
         params: Hop parameters used for every hop.
         feet: Sole geometry (planner and sole boxes).
         monitor: The per-hop measurement.
+        external_force_in_world: Force applied to the trunk (root body) during the next
+            control periods [N] (a push); zeros normally.
     """
 
     def __init__(self, params: HopParams = HopParams(), feet: FootGeometry = FootGeometry(),
@@ -444,7 +446,7 @@ class ClosedLoopSim:
         self.on_frame = on_frame
         self.frames: list[np.ndarray] = []
         self._next_frame_time = 0.0
-        self._force_in_world = np.zeros(3)
+        self.external_force_in_world = np.zeros(3)
         self._start_state = start
 
     # ---- low level -------------------------------------------------------------------------
@@ -452,7 +454,7 @@ class ClosedLoopSim:
               joint_torques: Optional[np.ndarray]) -> None:
         sim, data = self.sim, self.data
         sim.set_targets(data, joint_targets, joint_velocities, joint_torques)
-        data.xfrc_applied[sim.root_body_id, :3] = self._force_in_world
+        data.xfrc_applied[sim.root_body_id, :3] = self.external_force_in_world
         for _ in range(int(sim.config.substeps)):
             mujoco.mj_step(sim.model, data)
             self.monitor.physics_step(data)
@@ -501,12 +503,12 @@ class ClosedLoopSim:
         start = self.measured_start()
         if self.resync:
             self.resync_reference()
-        self._force_in_world = np.zeros(3) if force_in_world is None \
+        self.external_force_in_world = np.zeros(3) if force_in_world is None \
             else np.asarray(force_in_world, dtype=float)
         ticks = int(round(duration / self.sim.config.control_dt))
         for k in range(ticks):
             self._track(standing_sample(start, (k + 1) * self.sim.config.control_dt))
-        self._force_in_world = np.zeros(3)
+        self.external_force_in_world = np.zeros(3)
 
     def push(self, spec: PushSpec) -> dict:
         """Hold, then push the trunk; return the push and the measured COM velocity after it."""

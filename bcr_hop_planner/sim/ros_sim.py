@@ -344,9 +344,9 @@ class _Sequencer:
                 self.force = loop.robot.mass * np.asarray(push.velocity_change_in_world) \
                     / push.duration
                 self.velocity_before = loop.sim.com_state(loop.data)[1]
-            loop._force_in_world = self.force
+            loop.external_force_in_world = self.force
         else:
-            loop._force_in_world = np.zeros(3)
+            loop.external_force_in_world = np.zeros(3)
 
     def finished(self, t: float) -> bool:
         """All goals handled, the robot idle for 0.2 s (or it fell)."""
