@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import threading
 
 import numpy as np
 
@@ -234,7 +235,8 @@ class _ConstrainedQp:
             p = self._p_pattern.copy()
             p.data = p_diag.copy()
             self._solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False,
-                               eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=20000)
+                               eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=20000,
+                               warm_starting=False)
         else:
             self._solver.update(Px=p_diag, q=q_lin, Ax=a_data, l=lower, u=upper)
         result = self._solver.solve(raise_error=False)
@@ -246,7 +248,8 @@ class _ConstrainedQp:
         return np.array(result.x)
 
 
-_QP_CACHE: dict[str, _ConstrainedQp] = {}
+# one cached OSQP problem of each kind per thread (an OSQP object is not thread-safe)
+_QP_CACHE = threading.local()
 
 
 def _pad(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -319,7 +322,9 @@ def relax_constrained(system: BcrSystem, chi_x: np.ndarray, chi_y: np.ndarray,
     s_y = system.D1 @ chi_y
     lower = np.concatenate([s_x, s_y, np.full(2 * MAX_POLYGON_EDGES, -np.inf)])
     upper = np.concatenate([s_x, s_y, b1, b3])
-    qp = _QP_CACHE.setdefault('qp', _ConstrainedQp())
+    qp = getattr(_QP_CACHE, 'relaxation', None)
+    if qp is None:
+        qp = _QP_CACHE.relaxation = _ConstrainedQp()
     x = qp.solve(p_diag, -p_diag * dxi, a, lower, upper)
     if x is None:
         raise InfeasibleGoal(
@@ -363,7 +368,8 @@ class _CorrectionQp:
             p = self._p_pattern.copy()
             p.data = p_data
             self._solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False,
-                               eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=50000)
+                               eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=50000,
+                               warm_starting=False)
         else:
             self._solver.update(Px=p_data, q=q_lin, Ax=a_data, l=lower, u=upper)
         result = self._solver.solve(raise_error=False)
@@ -416,7 +422,9 @@ def correct_constrained(jac_end: np.ndarray, end_base: np.ndarray, target: np.nd
     a[:MAX_POLYGON_EDGES, 2] = a1[:, 1]
     a[MAX_POLYGON_EDGES:, 1] = a3[:, 0]
     a[MAX_POLYGON_EDGES:, 3] = a3[:, 1]
-    qp = _QP_CACHE.setdefault('correction', _CorrectionQp())
+    qp = getattr(_QP_CACHE, 'correction', None)
+    if qp is None:
+        qp = _QP_CACHE.correction = _CorrectionQp()
     x = qp.solve(p_dense, q_lin, a, np.concatenate([b1, b3]))
     if x is None:
         raise InfeasibleGoal('no landing correction keeps the ZMP inside the shrunk support '
