@@ -21,6 +21,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from bcr_hop_planner import ros_messages as rm
 from bcr_hop_planner.config import HopParams
+from bcr_hop_planner.exceptions import BcrError
 from bcr_hop_planner.node import HopPlannerNode
 from bcr_hop_planner.robot_model import default_robot, default_urdf_path
 
@@ -278,3 +279,15 @@ def test_wall_clock_mode_keeps_publishing_while_idle(context):
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
+
+
+def test_the_urdf_path_parameter_loads_that_robot_and_a_bad_one_fails_at_start(context):
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('urdf_path', value=default_urdf_path())])
+    try:
+        assert node.controller.robot.joint_names == default_robot().joint_names
+    finally:
+        node.destroy_node()
+    with pytest.raises(BcrError, match='no_such.urdf'):
+        HopPlannerNode(context=context, parameter_overrides=[
+            Parameter('use_sim_time', value=True), Parameter('urdf_path', value='/no_such.urdf')])
