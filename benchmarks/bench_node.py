@@ -160,6 +160,7 @@ def main() -> int:
     parser.add_argument('--rates', type=int, nargs='+', default=[500, 1000])
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--warmup', type=float, default=2.0)
+    parser.add_argument('--markdown', action='store_true', help='also print a markdown table')
     parser.add_argument('--realtime-priority', type=int, nargs='+', default=[0],
                         help='SCHED_FIFO priorities of the control thread to run (0 = off)')
     args = parser.parse_args()
@@ -182,6 +183,15 @@ def main() -> int:
                 else f'{value!s:>12}')
         print(f'{key:<{width}} ' + ' '.join(cells))
     print(f'load average after: {os.getloadavg()[0]:.2f} (other processes share these CPUs)')
+    if args.markdown:
+        print()
+        print('| ' + ' | '.join(keys) + ' |')
+        print('|' + '---|' * len(keys))
+        for result in results:
+            print('| ' + ' | '.join(
+                f'{result[key]:.4f}' if key.endswith('fraction') else
+                f'{result[key]:.1f}' if isinstance(result[key], float) else str(result[key])
+                for key in keys) + ' |')
     return 0
 
 
