@@ -148,9 +148,9 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int,
         'receive_jitter_p99_us': 1e6 * _pct(receive_jitter, 99),
         'receive_jitter_max_us': 1e6 * float(receive_jitter.max()) if receive_jitter.size
         else float('nan'),
-        'hops_completed': last_diagnostics.get('hops_completed', '?'),
-        'ticks_skipped': last_diagnostics.get('ticks_skipped', '?'),
-        'plan_compute_ms': last_diagnostics.get('plan_compute_ms', '?'),
+        'hops_completed': int(last_diagnostics.get('hops_completed', -1)),
+        'ticks_skipped': int(last_diagnostics.get('ticks_skipped', -1)),
+        'last_plan_compute_ms': float(last_diagnostics.get('plan_compute_ms', 'nan')),
     }
 
 
