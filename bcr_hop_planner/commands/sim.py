@@ -18,16 +18,23 @@ import os
 import sys
 import time
 
+import numpy as np
+
 HELP = 'hop the shipped robot in MuJoCo (closed loop; ROS node in the middle unless --no-ros)'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the command-line options."""
     parser.add_argument('--json', action='store_true', help='print the result as JSON')
+    parser.add_argument('--sequence', choices=('demo', 'sim'), default='demo',
+                        help="'demo': the six hops of bcr-hop demo (default); 'sim': seven "
+                             'hops of --step length (forward, backward, lateral, diagonal, '
+                             'turn, turn back, in place)')
     parser.add_argument('--hops', type=int, default=0,
-                        help='number of hops of the demo sequence to run (default: all 7)')
+                        help='number of hops to run; more than the sequence repeats it from '
+                             'where it ended (default: the sequence once)')
     parser.add_argument('--step', type=float, default=None,
-                        help='hop length of the demo sequence [m] (default 0.04)')
+                        help='hop length of --sequence sim [m] (default 0.04)')
     parser.add_argument('--push', action='store_true',
                         help='push the trunk (0.1 m/s sideways) before the last hop')
     parser.add_argument('--render', metavar='PATH', default=None,
@@ -43,26 +50,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='ROS mode: control ticks per /clock step (1: per-tick lockstep)')
 
 
-def _goals(args):
+DEMO_NAMES = ('forward', 'backward', 'lateral', 'diagonal', 'turn', 'in place')
+
+
+def _pattern(args):
+    """The hop pattern: the demo's own sequence, or the 7-hop one of this command."""
+    from bcr_hop_planner.config import HopGoal
     from bcr_hop_planner.exceptions import ConfigError
     from bcr_hop_planner.sim.closed_loop import DEMO_STEP, demo_goals
 
+    if args.sequence == 'demo':
+        if args.step is not None:
+            raise ConfigError('--step applies to --sequence sim only')
+        from bcr_hop_planner.demo import DEFAULT_SEQUENCE
+        names = DEMO_NAMES if len(DEFAULT_SEQUENCE) == len(DEMO_NAMES) else \
+            tuple(f'hop {i}' for i in range(len(DEFAULT_SEQUENCE)))
+        return [(name, HopGoal(np.array([target.x, target.y]), yaw=target.yaw))
+                for name, target in zip(names, DEFAULT_SEQUENCE)]
     step = DEMO_STEP if args.step is None else args.step
     if not math.isfinite(step) or abs(step) > 0.1:
         raise ConfigError(f'--step must be a length in [-0.1, 0.1] m, got {step=}')
-    goals = demo_goals(step)
+    return demo_goals(step)
+
+
+def _goals(args):
+    from bcr_hop_planner.config import HopGoal
+    from bcr_hop_planner.exceptions import ConfigError
+
     if args.hops < 0:
         raise ConfigError(f'--hops must be >= 0, got {args.hops=}')
-    if args.hops:
-        while len(goals) < args.hops:  # longer sequences: repeat the pattern from where it is
-            base = demo_goals(step)
-            offset = goals[-1][1].landing_midpoint_in_world
-            from bcr_hop_planner.config import HopGoal
-            for name, goal in base:
-                goals.append((name, HopGoal(goal.landing_midpoint_in_world + offset,
-                                            yaw=goal.yaw)))
-        goals = goals[:args.hops]
-    return goals
+    pattern = _pattern(args)
+    goals = list(pattern)
+    while len(goals) < args.hops:  # longer runs: repeat the pattern from where it ended
+        offset = goals[-1][1].landing_midpoint_in_world
+        goals += [(name, HopGoal(goal.landing_midpoint_in_world + offset, yaw=goal.yaw))
+                  for name, goal in pattern]
+    return goals[:args.hops] if args.hops else goals
 
 
 def run(args: argparse.Namespace) -> int:
