@@ -20,9 +20,13 @@ Inputs, and why replay reproduces them exactly:
   runs five ticks per message, which keeps the lockstep faster than real time). Every input is
   sent after the outputs of the last tick ``k`` of a step arrived and before ``/clock``
   advances, stamped ``t_{k+N+1}`` (the node applies an input at the first tick at or after its
-  stamp, so one whole step after the next), and the driver waits for the reliable inputs'
-  acknowledgements. So the node has taken each input before the tick that applies it, and an
-  in-process replay that feeds the same bytes at the same points gives the same outputs.
+  stamp, so one whole step after the next). The node takes an input at the latest when it
+  wakes for the next ``/clock``, a whole round trip before the tick that applies it, so the
+  tick does not depend on when the message arrived, and an in-process replay that feeds the
+  same bytes at the same points gives the same outputs (``test/test_demo.py`` replays a fresh
+  demo bag). What this assumes: a local DDS delivery faster than one lockstep round trip (a
+  lost best-effort ``/com_state`` or a reliable retransmission would break it; the replay
+  then reports the deviation).
 """
 
 from __future__ import annotations
@@ -451,6 +455,7 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
     last_sent_in = 0  # stamp of the last goal sent: wait for a later queue length
     finished_at: Optional[int] = None
     k = 0
+    loop_began = time.perf_counter()
     while True:
         if process.poll() is not None:
             raise BagError(f'planner_node exited with code {process.returncode} at tick {k}')
@@ -490,8 +495,7 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
             odometry.pose.pose.orientation.w = 1.0
             linear = odometry.twist.twist.linear
             linear.x, linear.y, linear.z = velocity
-            # best effort on the node's side (sensor data QoS): no acknowledgement to wait for
-            driver.send('/com_state', odometry, t_k, ack_timeout_s=None)
+            driver.send('/com_state', odometry, t_k)
             for old in [stamp for stamp in listener.com if stamp < t_k - NS_PER_S // 10]:
                 del listener.com[old]
         hops_done = int(diag.get('hops_completed', '0'))
@@ -513,6 +517,7 @@ def _lockstep_loop(driver: Any, listener: _Listener, settings: DemoSettings, rat
     show.show(f'[demo] t={(t_k - T0_NS) / NS_PER_S:6.3f} s  all {n_goals} goals handled: '
               f'{hops_done} hops done, {rejected} rejected', force=True)
     return {'ticks': k + 1, 'sim_s': (t_k - T0_NS) / NS_PER_S, 'hops_done': hops_done,
+            'loop_s': time.perf_counter() - loop_began,
             'rejected': rejected}
 
 
@@ -529,14 +534,24 @@ def _analyse(out_dir: Path, bag_path: Path, settings: DemoSettings, state: Mappi
     urdf = str(values.get('urdf_path', '') or '')
     robot = load_robot(urdf_path=urdf) if urdf else default_robot()
     series = plots.series_from_bag(bag, robot)
-    rows = plots.hop_rows(series, plots.diagnostics_by_stamp(bag))
+    diagnostics = plots.diagnostics_by_stamp(bag)
+    rows = plots.hop_rows(series, diagnostics)
     table = plots.format_hop_table(rows)
+    rejections = []
+    for stamp in sorted(diagnostics):
+        text = diagnostics[stamp].get('last_rejection', '')
+        if text and text not in rejections:
+            rejections.append(text)
+    if rejections:
+        table += '\n' + '\n'.join(f'rejected goal: {text}' for text in rejections)
     walls = np.array(tick_wall_s) * 1e3
     p50 = float(np.percentile(walls, 50)) if walls.size else float('nan')
     p99 = float(np.percentile(walls, 99)) if walls.size else float('nan')
-    summary = (f'{state["ticks"]} ticks at {values.get("control_rate_hz")} Hz, '
-               f'{state["sim_s"]:.3f} s of sim time in {wall:.1f} s wall '
-               f'(lockstep step of {settings.clock_step_ticks} ticks, clock->outputs p50 '
+    loop_s = float(state['loop_s'])
+    summary = (f'{state["ticks"]} ticks at {values.get("control_rate_hz")} Hz: '
+               f'{state["sim_s"]:.3f} s of sim time in a {loop_s:.1f} s lockstep loop '
+               f'({state["sim_s"] / loop_s:.2f}x real time; {wall:.1f} s with the node start; '
+               f'step of {settings.clock_step_ticks} ticks, clock->outputs p50 '
                f'{p50:.2f} ms, p99 {p99:.2f} ms); '
                f'{state["hops_done"]} hops completed, {state["rejected"]} goals rejected')
     written: list[Path] = []

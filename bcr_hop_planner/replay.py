@@ -144,11 +144,13 @@ class LockstepDriver:
                 f'ROS_DOMAIN_ID')
 
     def send(self, topic: str, message: Any, log_time_ns: int, record: bool = True,
-             ack_timeout_s: Optional[float] = 2.0) -> None:
+             ack_timeout_s: Optional[float] = None) -> None:
         """Publish an input (message object or CDR bytes) and log it.
 
-        With ``ack_timeout_s`` set, wait until every reliable subscriber acknowledged it (the
-        message is then in the node's reader queue).
+        With ``ack_timeout_s`` set, wait until every reliable subscriber acknowledged it. Not
+        used by the demo: Fast DDS acknowledges on its periodic heartbeat, so this waits up to
+        the timeout (measured: 2 s for 5 of 6 goals), while the data itself arrives in well
+        under a millisecond.
         """
         publisher = self.publishers[topic]
         publisher.publish(message)
