@@ -5,8 +5,10 @@ rate, keeps it hopping (a queue of goals alternating between x = 0.05 m and 0, p
 estimate at 100 Hz echoing ``com_reference``), and after a warm-up measures for ``--seconds``.
 The node writes every tick's timing (``timing_log_path``): lateness on its absolute schedule
 and compute time (controller step + publishing). A tick is *on time* when its outputs are out
-before the next tick is due (lateness + compute <= 1 / rate). The receive side (this process)
-also reports the joint_states inter-arrival jitter, which adds DDS and subscriber latency.
+before the next tick is due (lateness + compute <= 1 / rate); ``started_in_period_fraction``
+is the weaker criterion lateness <= 1 / rate. Jitter is |actual tick period - 1 / rate|.
+The receive side (this process) also reports the joint_states inter-arrival jitter, which adds
+DDS and subscriber latency.
 
 Usage::
 
@@ -139,6 +141,8 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int,
         'jitter_p50_us': 1e6 * _pct(jitter, 50), 'jitter_p99_us': 1e6 * _pct(jitter, 99),
         'jitter_max_us': 1e6 * float(jitter.max()) if jitter.size else float('nan'),
         'on_time_fraction': float(on_time.mean()) if on_time.size else float('nan'),
+        'started_in_period_fraction': float((lateness <= dt).mean()) if lateness.size
+        else float('nan'),
         'compute_mean_us': 1e6 * float(compute.mean()),
         'compute_p99_us': 1e6 * _pct(compute, 99),
         'compute_max_us': 1e6 * float(compute.max()),
