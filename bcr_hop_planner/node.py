@@ -47,6 +47,7 @@ from bcr_hop_planner.exceptions import BcrError
 
 NS_PER_S = 1_000_000_000
 MAX_BACKLOG_S = 0.1  # wall mode: drop the backlog when this far behind [s]
+MAX_FUTURE_STAMP_S = 10.0  # inputs stamped further ahead than this are applied at once [s]
 TRAJECTORY_RESEND_S = 1.0  # trajectory markers are re-sent at least this often [s]
 TRAJECTORY_POINTS = 60
 REJECTION_WARN_S = 5.0  # /diagnostics is WARN for this long after a rejected goal [s]
@@ -145,8 +146,18 @@ class HopPlannerNode(Node):
         return (stamp_ns - self._t0_ns) / NS_PER_S
 
     def _input_time(self, stamp_ns: int) -> Optional[float]:
-        """Controller time of an input stamp; None for a zero stamp or before t0 (= now)."""
+        """Controller time of an input stamp, or None (= the next tick).
+
+        None for a zero stamp, before the first tick, or more than ``MAX_FUTURE_STAMP_S`` ahead
+        of the last tick (a stamp from another clock, e.g. wall time sent to a sim-time node).
+        """
         if stamp_ns == 0 or self._t0_ns is None:
+            return None
+        now_ns = self.last_tick_stamp_ns if self.last_tick_stamp_ns is not None else self._t0_ns
+        if stamp_ns - now_ns > MAX_FUTURE_STAMP_S * NS_PER_S:
+            self.get_logger().warning(
+                f'input stamped {(stamp_ns - now_ns) / NS_PER_S:.1f} s ahead of the node clock '
+                f'(another clock?): applied at the next tick', throttle_duration_sec=5.0)
             return None
         return self._controller_time(stamp_ns)
 

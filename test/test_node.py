@@ -291,3 +291,14 @@ def test_the_urdf_path_parameter_loads_that_robot_and_a_bad_one_fails_at_start(c
     with pytest.raises(BcrError, match='no_such.urdf'):
         HopPlannerNode(context=context, parameter_overrides=[
             Parameter('use_sim_time', value=True), Parameter('urdf_path', value='/no_such.urdf')])
+
+
+def test_an_input_stamped_by_another_clock_is_applied_at_once(context):
+    run = Lockstep(context)
+    try:
+        wall_stamp = time.time_ns()  # far ahead of the sim clock (T0 = 5 s)
+        run.send(run.goal, goal_msg(0.03, stamp_ns=wall_stamp), 'hop_goal')
+        run.step(1)
+        assert run.node.controller._hop_index == 1  # the hop started
+    finally:
+        run.close()
