@@ -133,3 +133,10 @@ def test_the_parameter_table_has_one_row_per_parameter():
     table = ros_params.parameter_table_markdown().splitlines()
     assert len(table) == 2 + len(ros_params.PARAMETER_SPECS)
     assert all(f'`{spec.name}`' in '\n'.join(table) for spec in ros_params.PARAMETER_SPECS)
+
+
+def test_the_readme_parameter_table_is_the_generated_one():
+    with open(os.path.join(ROOT, 'docs', 'readme_node.md'), encoding='utf-8') as stream:
+        readme = stream.read()
+    assert ros_params.parameter_table_markdown() in readme, (
+        'regenerate it: python -m bcr_hop_planner.ros_params --table')
