@@ -27,6 +27,7 @@ import time
 from typing import Any, Optional
 
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
@@ -122,9 +123,9 @@ class HopPlannerNode(Node):
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                        reliability=ReliabilityPolicy.RELIABLE))
         self.create_service(Trigger, '~/cancel', self.cancel_callback)
+        self._pending_config: Optional[ros_params.NodeConfig] = None
         self.add_on_set_parameters_callback(self.on_set_parameters_callback)
         self.add_post_set_parameters_callback(self.post_set_parameters_callback)
-        self._pending_config: Optional[ros_params.NodeConfig] = None
         if self.use_sim_time:
             self.create_subscription(
                 Clock, '/clock', self.clock_callback,
@@ -492,8 +493,8 @@ def main(args: Optional[list[str]] = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except BcrError as exn:
-        print(f'planner_node: error: {exn}', flush=True)
+    except (BcrError, InvalidParameterTypeException, InvalidParameterValueException) as exn:
+        print(f'planner_node: error: {exn}', flush=True)  # a bad parameter or robot model
         code = 2
     finally:
         if node is not None:

@@ -166,3 +166,11 @@ def test_the_goal_command_gives_up_when_no_node_listens():
     sent = subprocess.run([os.path.join(BIN, 'bcr-hop'), 'goal', '--x', '0.05', '--timeout',
                            '0.5'], env=env, capture_output=True, text=True, timeout=60)
     assert sent.returncode == 1 and 'no subscriber' in sent.stdout
+
+
+def test_a_bad_parameter_stops_the_node_at_start_with_the_reason():
+    result = subprocess.run(
+        [os.path.join(BIN, 'planner_node'), '--ros-args', '--params-file', PARAMS_FILE,
+         '-p', 'hop.T2:=0.1'], env=environment(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert 'T2' in result.stdout and 'T1' in result.stdout
