@@ -62,12 +62,15 @@ class ControllerSettings:
         com_state_timeout_s: Age after which a COM estimate is stale [s], > 0.
         goal_queue_size: Maximum number of queued goals [-], >= 1.
         recent_rejections_kept: How many recent rejections are remembered [-], >= 1.
+        limit_output: Pass every IK output through :class:`bcr_hop_planner.safety.
+            OutputLimiter` (URDF velocity and position limits, NaN hold) before it is used.
     """
 
     control_rate_hz: float = 500.0
     com_state_timeout_s: float = 0.1
     goal_queue_size: int = 16
     recent_rejections_kept: int = 10
+    limit_output: bool = False
 
     def __post_init__(self) -> None:
         """Validate; raise ConfigError naming the bad value."""
@@ -81,8 +84,11 @@ class ControllerSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f'{name} must be an integer >= 1, got {name}={value!r}')
+        if not isinstance(self.limit_output, (bool, np.bool_)):
+            raise ConfigError(f'limit_output must be a bool, got {self.limit_output!r}')
         object.__setattr__(self, 'control_rate_hz', float(rate))
         object.__setattr__(self, 'com_state_timeout_s', float(timeout))
+        object.__setattr__(self, 'limit_output', bool(self.limit_output))
 
     @property
     def dt(self) -> float:
@@ -143,6 +149,7 @@ class TickOutput:
         last_plan_t: Controller time of the last successful plan [s] (NaN before).
         error: '' or the message of the error handled at this tick.
         rejections: Rejections that happened at this tick.
+        limit_message: What the output limiter changed ('' if nothing, or limiter off).
     """
 
     t: float
@@ -173,6 +180,7 @@ class TickOutput:
     last_plan_t: float
     error: str
     rejections: tuple[Rejection, ...] = field(default_factory=tuple)
+    limit_message: str = ''
 
 
 def zmp_margin(zmp_xy: Optional[np.ndarray], polygon_ccw: np.ndarray) -> float:
@@ -242,6 +250,7 @@ class HopController:
         weights = ik_module.IkWeights() if ik_weights is None else ik_weights
         solver = ik_module.WeightedIk(robot, weights)
         q0 = np.array(robot.standing_configuration(start), dtype=float)
+        limiter = _limiter(robot) if settings.limit_output else None
         # Instance attributes
         self.settings = settings
         self.robot = robot
@@ -254,6 +263,7 @@ class HopController:
         self._ik_module = ik_module
         self._ik_weights = weights
         self._ik = solver
+        self._limiter = limiter
         self._pending_params: Optional[HopParams] = None
         self._pending_feet: Optional[FootGeometry] = None
         self._pending_robot: Any = None
@@ -466,6 +476,7 @@ class HopController:
                 return
             q0.setflags(write=False)
             self.robot, self._ik, self._q, self._nv = robot, solver, q0, int(robot.nv)
+            self._limiter = _limiter(robot) if self.settings.limit_output else None
             self._last_safe_sample = None
 
     def _planning_start(self, t: float) -> tuple[StartState, str]:
@@ -549,6 +560,11 @@ class HopController:
                                f'expected {self._q.shape} and {(self._nv,)}')
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
                 raise BcrError('IK returned a non-finite configuration')
+            limit_message = ''
+            if self._limiter is not None:
+                q, report = self._limiter.limit(self._q, q, self.settings.dt)
+                q, v = np.array(q, dtype=float), np.array(report.velocity, dtype=float)
+                limit_message = report.message
             positions, velocities = self._split(q, v)
         except Exception as exn:  # noqa: BLE001 - hold the last safe posture
             ik_s = time.perf_counter() - began
@@ -578,7 +594,7 @@ class HopController:
             ik_converged=bool(getattr(result, 'converged', True)),
             ik_iterations=int(getattr(result, 'iterations', 0)), ik_compute_s=ik_s,
             plan_compute_s=self._plan_compute_s, last_plan_t=self._last_plan_t,
-            error='; '.join(errors), rejections=tuple(rejections))
+            error='; '.join(errors), rejections=tuple(rejections), limit_message=limit_message)
 
     def _fault_output(self, t: float, error: str, rejections: list[Rejection],
                       ik_s: float = float('nan')) -> TickOutput:
@@ -605,6 +621,11 @@ class HopController:
             ik_converged=False,
             ik_iterations=0, ik_compute_s=ik_s, plan_compute_s=self._plan_compute_s,
             last_plan_t=self._last_plan_t, error=error, rejections=tuple(rejections))
+
+
+def _limiter(robot: Any) -> Any:
+    from bcr_hop_planner.safety import OutputLimiter
+    return OutputLimiter(robot)
 
 
 def _hold_sample(reference: StartState, q: np.ndarray) -> PlanSample:

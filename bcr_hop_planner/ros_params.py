@@ -154,6 +154,9 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
               'hops are planned from the reference state', 0.001, 60.0),
     ParamSpec('goal_queue_size', 16, '-', 'maximum queued goals; the newest is rejected when '
               'full', 1, 1000, True),
+    ParamSpec('limit_output', False, '-', 'pass every IK output through the safety '
+              'OutputLimiter (URDF velocity and position limits, NaN hold) before publishing',
+              read_only=True),
     ParamSpec('urdf_path', '', '-', 'URDF of the robot; empty = the shipped robot (a '
               'robot_description message replaces it)', read_only=True),
     ParamSpec('diagnostics_rate_hz', 10.0, 'Hz', 'rate of /diagnostics (every '
@@ -251,7 +254,8 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     if isinstance(rate, bool) or not isinstance(rate, int):
         raise ConfigError(f'control_rate_hz must be an integer [Hz], got {rate!r}')
     settings = ControllerSettings(float(rate), float(merged['com_state_timeout_s']),
-                                  int(merged['goal_queue_size']))
+                                  int(merged['goal_queue_size']),
+                                  limit_output=bool(merged['limit_output']))
     world_frame = str(merged['world_frame'])
     if not world_frame:
         raise ConfigError("world_frame must not be empty, got world_frame=''")

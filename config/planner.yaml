@@ -8,6 +8,7 @@
     world_frame: 'world'  # [-] frame of com_state, hop_goal(s) and of every output
     com_state_timeout_s: 0.1  # [s] age after which the COM estimate is stale and hops are planned from the reference state
     goal_queue_size: 16  # [-] maximum queued goals; the newest is rejected when full
+    limit_output: false  # [-] pass every IK output through the safety OutputLimiter (URDF velocity and position limits, NaN hold) before publishing
     urdf_path: ''  # [-] URDF of the robot; empty = the shipped robot (a robot_description message replaces it)
     diagnostics_rate_hz: 10.0  # [Hz] rate of /diagnostics (every round(control_rate_hz / diagnostics_rate_hz) ticks)
     timing_log_path: ''  # [-] benchmarks: write every tick's timing (k, lateness, compute time) as CSV to this file at shutdown; empty = off
@@ -18,9 +19,9 @@
       yaw: 0.0  # [rad] initial feet yaw
       com_height: 0.26  # [m] initial standing COM height above the ground
     hop:
-      T1: 0.2  # [s] Lift-off time, > 0
-      T2: 0.3  # [s] Landing time, > T1
-      T: 0.5  # [s] End of the hop (end of the landing support phase), > T2
+      T1: 0.2  # [s] Lift-off time, >= MIN_PHASE_DURATION (0.01 s)
+      T2: 0.3  # [s] Landing time, >= T1 + MIN_PHASE_DURATION
+      T: 0.5  # [s] End of the hop (end of the landing support phase), >= T2 + MIN_PHASE_DURATION
       z1: 0.27  # [m] COM height above the take-off ground at lift-off
       z2: 0.28  # [m] COM height above the landing ground at landing
       zT: 0.27  # [m] COM height above the landing ground at the end of the hop

@@ -237,3 +237,17 @@ def test_settings_are_validated():
                 {'goal_queue_size': 0}, {'control_rate_hz': math.nan}):
         with pytest.raises(ConfigError):
             ControllerSettings(**bad)
+
+
+def test_the_optional_output_limiter_keeps_every_joint_within_its_urdf_limits(robot):
+    from bcr_hop_planner.safety import check_joint_states
+    dt = 0.002
+    controller = HopController(robot, settings=ControllerSettings(1 / dt, limit_output=True))
+    controller.push_goals([goal(0.04), goal(0.04, 0.03, 0.3)])  # the demo's turning hops
+    outs = [controller.step(k * dt) for k in range(650)]
+    assert controller.hops_completed == 2
+    check = check_joint_states(robot, [o.t for o in outs], robot.joint_names,
+                               [o.joint_positions for o in outs],
+                               [o.joint_velocities for o in outs])
+    assert check.ok, check.summary()
+    assert any(o.limit_message for o in outs)  # it did have to limit something
