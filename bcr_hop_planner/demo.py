@@ -55,6 +55,9 @@ from bcr_hop_planner.bag import (
 from bcr_hop_planner.exceptions import BagError, BcrError
 
 NS_PER_S = 1_000_000_000
+# Outputs the demo itself needs: the table's data and the goal pacing (/diagnostics).
+REQUIRED_OUTPUTS = ('/joint_states', '/base_pose', '/com_reference', '/zmp_reference',
+                    '/diagnostics')
 T0_NS = NS_PER_S  # first sim time [ns]; never 0 (a zero stamp means "now")
 
 
@@ -122,7 +125,8 @@ class DemoSettings:
         plots: Write the PNG plots.
         com_feedback: Publish /com_state (the node's COM reference fed back); without it the
             node plans every hop from its own reference state (estimate 'none').
-        topics_recorded: Output topics recorded (default: all).
+        topics_recorded: Output topics recorded (default: all); must include
+            :data:`REQUIRED_OUTPUTS`.
     """
 
     sequence: tuple[HopTarget, ...] = DEFAULT_SEQUENCE
@@ -330,6 +334,10 @@ def run_demo(out_dir: Optional[Path | str] = None, settings: DemoSettings = Demo
         command += ['-p', f'{name}:={_format_value(value)}']
     outputs = [spec for spec in PLANNER_OUTPUTS
                if settings.topics_recorded is None or spec.name in settings.topics_recorded]
+    missing = sorted(set(REQUIRED_OUTPUTS) - {spec.name for spec in outputs})
+    if missing:
+        raise BagError(f'the demo needs the outputs {missing} (table, goal pacing); got '
+                       f'{settings.topics_recorded=}')
     topics = [spec for spec in PLANNER_TOPICS if spec.role != 'output'] + outputs
     show = _Progress(stream, progress)
     show.show(f'[demo] ROS_DOMAIN_ID={domain}; starting: {" ".join(command)}', force=True)

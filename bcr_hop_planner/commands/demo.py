@@ -31,8 +31,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='control periods per /clock message (default 5)')
     parser.add_argument('--settle', type=float, default=0.2,
                         help='sim time recorded after the last hop [s] (default 0.2)')
-    parser.add_argument('--topics', default=None,
-                        help='comma-separated output topics to record (default: all)')
     parser.add_argument('--no-com-feedback', action='store_true',
                         help='do not publish /com_state (the node plans from its reference)')
     parser.add_argument('--no-plots', action='store_true', help='do not write the PNG plots')
@@ -44,16 +42,11 @@ def run(args: argparse.Namespace) -> int:
     from bcr_hop_planner.demo import DEFAULT_SEQUENCE, DemoSettings, parse_sequence, run_demo
     from bcr_hop_planner.replay import parse_overrides
     sequence = parse_sequence(args.sequence) if args.sequence else DEFAULT_SEQUENCE
-    topics = None
-    if args.topics:
-        topics = tuple(name if name.startswith('/') else '/' + name
-                       for name in args.topics.split(',') if name)
     settings = DemoSettings(
         sequence=sequence, params_file=args.params_file,
         overrides=parse_overrides(args.param),
         diagnostics_every_tick=args.diagnostics_rate == 'tick', settle_s=args.settle,
         first_batch=args.first_batch, clock_step_ticks=args.clock_step,
-        plots=not args.no_plots, com_feedback=not args.no_com_feedback,
-        topics_recorded=topics)
+        plots=not args.no_plots, com_feedback=not args.no_com_feedback)
     result = run_demo(args.out, settings, progress=not args.quiet)
     return 0 if result.hops_completed + result.goals_rejected >= len(sequence) else 1
