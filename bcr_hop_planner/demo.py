@@ -141,6 +141,21 @@ class DemoSettings:
     com_feedback: bool = True
     topics_recorded: Optional[tuple[str, ...]] = None
 
+    def __post_init__(self) -> None:
+        """Validate; raise BagError naming the bad value."""
+        if not self.sequence or not all(isinstance(t, HopTarget) for t in self.sequence):
+            raise BagError(f'sequence must be a non-empty tuple of HopTarget, got '
+                           f'{self.sequence=}')
+        for name in ('first_batch', 'clock_step_ticks'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise BagError(f'{name} must be an integer >= 1, got {name}={value!r}')
+        if not self.settle_s >= 0.0:
+            raise BagError(f'settle_s must be >= 0 s, got {self.settle_s=}')
+        if not self.timeout_s > 0.0:
+            raise BagError(f'timeout_s must be > 0 s, got {self.timeout_s=}')
+        object.__setattr__(self, 'sequence', tuple(self.sequence))
+
 
 @dataclass(frozen=True)
 class DemoResult:
@@ -309,9 +324,6 @@ def run_demo(out_dir: Optional[Path | str] = None, settings: DemoSettings = Demo
     values = flat_parameters(params_file.read_text('utf8'))
     values.update(settings.overrides)
     rate = int(values.get('control_rate_hz', 500))
-    step = settings.clock_step_ticks
-    if isinstance(step, bool) or not isinstance(step, int) or step < 1:
-        raise BagError(f'clock_step_ticks must be an integer >= 1, got {step=}')
     if settings.diagnostics_every_tick:
         values['diagnostics_rate_hz'] = float(rate)
     extra = dict(settings.overrides)

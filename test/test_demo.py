@@ -137,3 +137,7 @@ def test_sequences_parse_and_bad_ones_are_rejected():
     for bad in ('', '0.1', '0.1,x,0', '1,2,3,4', 'nan,0,0'):
         with pytest.raises(BagError):
             parse_sequence(bad)
+    for bad in ({'sequence': ()}, {'first_batch': 0}, {'clock_step_ticks': 1.5},
+                {'settle_s': -1.0}, {'timeout_s': 0.0}):
+        with pytest.raises(BagError, match=next(iter(bad))):
+            DemoSettings(**bad)
