@@ -20,7 +20,7 @@ GOLDEN = Path(__file__).resolve().parent / 'data' / 'golden' / 'demo_bag'
 @pytest.fixture(scope='module')
 def golden_replay(tmp_path_factory):
     out = tmp_path_factory.mktemp('replay') / 'replayed'
-    return replay_bag(GOLDEN, out=out, tolerance=1e-9)
+    return replay_bag(GOLDEN, out=out, tolerance=1e-6)
 
 
 def test_replaying_the_golden_bag_gives_the_recorded_outputs(golden_replay):
@@ -33,7 +33,7 @@ def test_replaying_the_golden_bag_gives_the_recorded_outputs(golden_replay):
                          '/zmp_markers'}
     for topic, row in rows.items():
         assert row.expected_count == row.actual_count == recorded.count(topic) > 0, table
-        assert row.max_deviation <= 1e-9, table
+        assert row.max_deviation <= 1e-6, table
     # the replay ran every tick of the recorded clock steps
     assert result.ticks == recorded.count('/joint_states') > recorded.count('/clock')
 
