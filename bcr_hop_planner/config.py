@@ -21,6 +21,17 @@ from bcr_hop_planner.exceptions import ConfigError
 
 VERTICAL_MODES = ('default', 'paper')
 ZMP_MODES = ('constrained', 'closed_form')
+MIN_PHASE_DURATION = 0.01  # [s] shortest support or flight phase accepted
+
+# Plausible upper bounds of HopParams fields (the same as the ROS parameter ranges): beyond
+# them the numerics (exp(w T), 1/h^9, ...) stop meaning anything.
+_UPPER_BOUNDS = {
+    'T1': 5.0, 'T2': 5.0, 'T': 10.0, 'z1': 3.0, 'z2': 3.0, 'zT': 3.0, 'beta': 50.0,
+    'lift_height': 1.0, 'gravity': 50.0, 'zmp_margin': 0.2, 'fz_margin': 50.0,
+    'max_hop_distance': 10.0, 'max_yaw_change': 2.0 * math.pi, 'max_ground_change': 2.0,
+    'end_tolerance': 1.0, 'end_velocity_tolerance': 10.0,
+}
+_LOWER_BOUNDS = {'beta': 0.01, 'gravity': 0.1, 'z1': 0.01, 'z2': 0.01, 'zT': 0.01}
 
 
 def _finite(name: str, value: float) -> float:
@@ -67,9 +78,9 @@ class HopParams:
     ground, ``z2`` and ``zT`` from the landing ground, so the same parameters work on a step.
 
     Attributes:
-        T1: Lift-off time [s], > 0.
-        T2: Landing time [s], > T1.
-        T: End of the hop (end of the landing support phase) [s], > T2.
+        T1: Lift-off time [s], >= MIN_PHASE_DURATION (0.01 s).
+        T2: Landing time [s], >= T1 + MIN_PHASE_DURATION.
+        T: End of the hop (end of the landing support phase) [s], >= T2 + MIN_PHASE_DURATION.
         z1: COM height above the take-off ground at lift-off [m].
         z2: COM height above the landing ground at landing [m].
         zT: COM height above the landing ground at the end of the hop [m].
@@ -129,6 +140,12 @@ class HopParams:
                      'max_yaw_change', 'max_ground_change', 'end_tolerance',
                      'end_velocity_tolerance'):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        for name, high in _UPPER_BOUNDS.items():
+            if getattr(self, name) > high:
+                raise ConfigError(f'{name} must be <= {high}, got {name}={getattr(self, name)}')
+        for name, low in _LOWER_BOUNDS.items():
+            if getattr(self, name) < low:
+                raise ConfigError(f'{name} must be >= {low}, got {name}={getattr(self, name)}')
         q = as_vector('q', self.q, 4)
         object.__setattr__(self, 'q', tuple(float(v) for v in q))
         if self.T1 <= 0.0:
@@ -139,6 +156,12 @@ class HopParams:
         if self.T <= self.T2:
             raise ConfigError(
                 f'T (hop end) must be after T2 (landing): got T2={self.T2}, T={self.T}')
+        for name, duration in (('T1', self.T1), ('T2 - T1', self.T2 - self.T1),
+                               ('T - T2', self.T - self.T2)):
+            if duration < MIN_PHASE_DURATION:
+                raise ConfigError(
+                    f'every phase must last at least {MIN_PHASE_DURATION} s, got {name}='
+                    f'{duration} (T1={self.T1}, T2={self.T2}, T={self.T})')
         for name in ('z1', 'z2', 'zT'):
             if getattr(self, name) <= 0.0:
                 raise ConfigError(
@@ -150,8 +173,10 @@ class HopParams:
             raise ConfigError(
                 f'beta must differ from 1 (gamma = 1/(beta^2 - 1) is singular), '
                 f'got beta={self.beta}')
-        if min(self.q) <= 0.0:
-            raise ConfigError(f'every entry of q (diag of Q) must be > 0, got q={self.q}')
+        if min(self.q) <= 0.0 or min(self.q) < 1e-9 * max(self.q) or max(self.q) > 1e9:
+            raise ConfigError(
+                f'every entry of q (diag of Q) must be > 0 (within 1e-9 of the largest, and '
+                f'<= 1e9), got q={self.q}')
         if self.lift_height < 0.0:
             raise ConfigError(f'lift_height must be >= 0 m, got lift_height={self.lift_height}')
         if self.gravity <= 0.0:

@@ -204,6 +204,51 @@ def polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
     return float(np.min(b - a @ np.asarray(point, dtype=float)))
 
 
+def polish_qp(p_dense: np.ndarray, q_lin: np.ndarray, a_dense: np.ndarray, lower: np.ndarray,
+              upper: np.ndarray, x: np.ndarray, y: np.ndarray,
+              tol: float = 1e-9) -> np.ndarray:
+    """Refine an OSQP solution by solving the KKT system of its active set exactly.
+
+    Our own version of OSQP's polishing (which prints to stdout from C when no constraint is
+    active, so it is switched off). Active rows: equalities, and inequalities at their bound
+    (within 1e-6) whose dual ``y`` is nonzero (< 0: lower, > 0: upper). The minimum-norm KKT
+    solution is kept only if it is feasible within ``tol``; otherwise ``x`` is returned.
+
+    Args:
+        p_dense: Full (symmetric) P.
+        q_lin: Linear cost.
+        a_dense: Constraint matrix.
+        lower: Lower bounds (may be -inf).
+        upper: Upper bounds (may be +inf).
+        x: OSQP primal solution.
+        y: OSQP dual solution.
+        tol: Feasibility tolerance of the polished point.
+    """
+    equal = np.isfinite(lower) & np.isfinite(upper) & (upper - lower <= 1e-12)
+    ax = a_dense @ x
+    scale = 1.0 + np.abs(ax)
+    at_lower = ((y < -1e-10) & (np.abs(ax - lower) <= 1e-6 * scale)) | equal
+    at_upper = (y > 1e-10) & (np.abs(ax - upper) <= 1e-6 * scale) & ~equal
+    rows = at_lower | at_upper
+    bound = np.where(at_lower, lower, upper)[rows]
+    a_act = a_dense[rows]
+    n = x.size
+    m = a_act.shape[0]
+    kkt = np.zeros((n + m, n + m))
+    kkt[:n, :n] = p_dense
+    kkt[:n, n:] = a_act.T
+    kkt[n:, :n] = a_act
+    rhs = np.concatenate([-q_lin, bound])
+    try:
+        sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:n]
+    except np.linalg.LinAlgError:
+        return x
+    ax = a_dense @ sol
+    if np.all(np.isfinite(sol)) and np.all(ax >= lower - tol) and np.all(ax <= upper + tol):
+        return sol
+    return x
+
+
 class _ConstrainedQp:
     """Cached OSQP problem with a fixed sparsity pattern (8 variables, 4 + 16 rows)."""
 
@@ -235,7 +280,7 @@ class _ConstrainedQp:
             p = self._p_pattern.copy()
             p.data = p_diag.copy()
             self._solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False,
-                               eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=20000,
+                               eps_abs=1e-9, eps_rel=1e-9, polishing=False, max_iter=20000,
                                warm_starting=False)
         else:
             self._solver.update(Px=p_diag, q=q_lin, Ax=a_data, l=lower, u=upper)
@@ -245,7 +290,8 @@ class _ConstrainedQp:
             return None
         if not np.all(np.isfinite(result.x)):
             return None
-        return np.array(result.x)
+        return polish_qp(np.diag(p_diag), q_lin, a_dense, lower, upper, np.array(result.x),
+                         np.array(result.y))
 
 
 # one cached OSQP problem of each kind per thread (an OSQP object is not thread-safe)
@@ -368,7 +414,7 @@ class _CorrectionQp:
             p = self._p_pattern.copy()
             p.data = p_data
             self._solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False,
-                               eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=50000,
+                               eps_abs=1e-10, eps_rel=1e-10, polishing=False, max_iter=50000,
                                warm_starting=False)
         else:
             self._solver.update(Px=p_data, q=q_lin, Ax=a_data, l=lower, u=upper)
@@ -377,7 +423,8 @@ class _CorrectionQp:
             return None
         if not np.all(np.isfinite(result.x)):
             return None
-        return np.array(result.x)
+        return polish_qp(p_dense, q_lin, a_dense, lower, upper, np.array(result.x),
+                         np.array(result.y))
 
 
 def correct_constrained(jac_end: np.ndarray, end_base: np.ndarray, target: np.ndarray,

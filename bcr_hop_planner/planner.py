@@ -380,6 +380,19 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
         if not isinstance(value, kind):
             raise ConfigError(f'{name} must be a {kind.__name__}, got {type(value).__name__}')
     _check_reach(start, goal, params)
+    try:
+        with np.errstate(over='raise', divide='raise', invalid='raise', under='ignore'):
+            return _plan_hop(start, goal, params, feet, force_qp)
+    except (ArithmeticError, np.linalg.LinAlgError) as exn:
+        raise InfeasibleGoal(
+            f'numerical failure while planning ({type(exn).__name__}: {exn}); the hop '
+            f'parameters are probably extreme (T1={params.T1}, T2={params.T2}, T={params.T}, '
+            f'beta={params.beta})', condition='numerics', amount=float('nan')) from exn
+
+
+def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
+              force_qp: bool) -> HopPlan:
+    """The body of :func:`plan_hop` (inputs already checked)."""
     g = params.gravity
     com = start.com
     x0 = com.position_in_world
@@ -515,8 +528,14 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
         min_fz_margin=vertical.min_fz_margin, min_fz_away=vertical.min_fz_away,
         min_zmp_margin=min(margins), w0=w0, wT=wT,
         used_qp=bool(used_qp), correction_iterations=int(iterations))
+    miss = float(np.hypot(*report.end_error_corrected))
+    if miss > params.max_hop_distance:
+        raise InfeasibleGoal(
+            f'the executed COM ends {miss:.4f} m from the goal, more than max_hop_distance='
+            f'{params.max_hop_distance} m: the start state cannot be brought to this goal '
+            f'(start velocity {com.velocity_in_world.tolist()} m/s)', condition='diverged',
+            amount=miss - params.max_hop_distance)
     if params.zmp_mode == 'constrained' and params.landing_correction:
-        miss = float(np.hypot(*report.end_error_corrected))
         miss_v = float(np.hypot(*report.end_velocity_error_corrected))
         if miss > params.end_tolerance or miss_v > params.end_velocity_tolerance:
             raise InfeasibleGoal(

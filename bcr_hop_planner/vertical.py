@@ -33,6 +33,7 @@ import numpy as np
 
 from bcr_hop_planner.config import HopParams
 from bcr_hop_planner.exceptions import InfeasibleGoal
+from bcr_hop_planner.horizontal import polish_qp
 
 _N_CHECK = 200  # grid intervals per support phase for the bound (and the QP's samples)
 _N_VERIFY = 1000  # grid intervals per support phase for the final verification
@@ -369,12 +370,15 @@ def _bump_qp(phi: np.ndarray, rhs: np.ndarray, p_mat: np.ndarray,
         solver = osqp.OSQP()
         solver.setup(P=sparse.triu(sparse.csc_matrix(p_n), format='csc'), q=q_n,
                      A=sparse.csc_matrix(phi_n), l=rhs, u=np.full(rhs.shape, np.inf),
-                     verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=True,
+                     verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=False,
                      max_iter=50000, rho=rho)
         result = solver.solve(raise_error=False)
         if result.x is None or not str(result.info.status).startswith('solved'):
             continue
-        d = np.asarray(result.x) / col
+        upper = np.full(rhs.shape, np.inf)
+        d_n = polish_qp(p_n, q_n, phi_n, rhs, upper, np.asarray(result.x),
+                        np.asarray(result.y))
+        d = d_n / col
         if np.all(np.isfinite(d)) and np.all(phi @ d >= rhs - 1e-7):
             return d
     return None

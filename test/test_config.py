@@ -86,3 +86,14 @@ def test_non_finite_states_and_goals_are_rejected(bad):
         HopGoal(np.array([0.05, 0.0]), yaw=bad)
     with pytest.raises(ConfigError, match='finite'):
         FootPose(np.array([0.0, bad, 0.0]))
+
+
+@pytest.mark.parametrize('kwargs, needle', [
+    ({'T1': 1e-80}, 'T1=1e-80'),
+    ({'T1': 0.2, 'T2': 0.2 + 1e-9}, 'T2 - T1'),
+    ({'T': 0.3 + 1e-6}, 'T - T2'),
+])
+def test_degenerate_phase_durations_are_rejected(kwargs, needle):
+    with pytest.raises(ConfigError, match='at least 0.01 s') as info:
+        HopParams(**kwargs)
+    assert needle in str(info.value)

@@ -10,7 +10,8 @@ import pytest
 from bcr_hop_planner.config import FootGeometry, HopGoal, standing_start
 from bcr_hop_planner.feet import support_polygon
 from bcr_hop_planner.horizontal import axis_evaluate, bcr_system, polygon_halfplanes
-from bcr_hop_planner.horizontal import polygon_margin, relax_closed_form, relax_constrained
+from bcr_hop_planner.horizontal import polish_qp, polygon_margin, relax_closed_form
+from bcr_hop_planner.horizontal import relax_constrained
 
 T1, T2, T = 0.2, 0.3, 0.5
 Q = (1.0, 2.0, 0.2, 0.1)
@@ -189,3 +190,30 @@ def test_halfplanes_of_a_ccw_square():
     assert polygon_margin(square, np.array([1.5, 0.0])) == pytest.approx(-0.5)
     assert np.all(a @ np.array([0.75, 0.75]) <= b + 1e-12)
     assert not np.all(a @ np.array([0.8, 0.0]) <= b)
+
+
+def test_polish_recovers_the_exact_active_set_solution():
+    # min 1/2 |x - (2, 2)|^2  s.t.  x0 + x1 <= 1, x0 >= -5: optimum (0.5, 0.5)
+    p = np.eye(2)
+    q = -np.array([2.0, 2.0])
+    a = np.array([[1.0, 1.0], [1.0, 0.0]])
+    lower = np.array([-np.inf, -5.0])
+    upper = np.array([1.0, np.inf])
+    rough = np.array([0.5 + 3e-8, 0.5 - 1e-8])
+    x = polish_qp(p, q, a, lower, upper, rough, np.array([1.5, 0.0]))
+    assert x == pytest.approx([0.5, 0.5], abs=1e-14)
+    # a wrong active set that would be infeasible is rejected
+    assert np.array_equal(polish_qp(p, q, a, lower, upper, rough, np.array([0.0, -1.0])),
+                          rough)
+
+
+def test_the_qps_print_nothing(capfd):
+    system = bcr_system(6.1, 6.0, 1.5, T1, T2, T)
+    poly1, poly3 = _polygons()
+    chi = system.chi(0.0, 0.0, 0.0, 0.0)
+    relax_constrained(system, chi, chi, np.zeros(4), np.zeros(4), Q, poly1, poly3, 0.005,
+                      force_qp=True)
+    relax_constrained(system, system.chi(0.0, 0.3, 0.0, 0.05), chi,
+                      np.array([0.0, 0.05, 0.05, 0.0]), np.zeros(4), Q, poly1, poly3, 0.005)
+    out = capfd.readouterr()
+    assert out.out == '' and out.err == ''
