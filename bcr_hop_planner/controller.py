@@ -49,6 +49,8 @@ from bcr_hop_planner.sample import PlanSample
 
 # Reasons a goal can be rejected (keys of HopController.rejection_counts).
 REJECTION_REASONS = ('queue_full', 'infeasible', 'invalid', 'model', 'internal')
+# Tolerance of the hop-end test, so that tick times like k * 0.002 end a hop on its tick [s].
+TIME_EPSILON_S = 1e-9
 # What the controller is doing at a tick.
 MODES = ('idle', 'hopping', 'fault')
 
@@ -401,7 +403,8 @@ class HopController:
         new_plan = False
         try:
             self._take_inputs(t, rejections)
-            if self._plan is not None and t - self._plan_t0 >= self._plan.duration:
+            if (self._plan is not None
+                    and t - self._plan_t0 >= self._plan.duration - TIME_EPSILON_S):
                 self._finish_hop(t)
             if self._plan is None:
                 self._adopt_pending_model(errors)

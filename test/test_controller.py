@@ -64,6 +64,13 @@ def test_hops_run_back_to_back_and_the_com_reaches_the_last_goal(robot):
     assert all(out.error == '' for out in outs)
 
 
+def test_at_500_hz_a_hop_lasts_exactly_its_ticks(robot):
+    controller = HopController(robot, settings=ControllerSettings(500.0))
+    controller.push_goals([goal(0.03), goal(0.06)])
+    starts = [k for k in range(260) if controller.step(k * 0.002).new_plan]
+    assert starts == [0, 250]
+
+
 def test_overflow_rejects_the_newest_goals_and_counts_them(robot):
     controller = make(robot, goal_queue_size=2)
     controller.push_goals([goal(0.02), goal(0.04), goal(0.06), goal(0.08)])
