@@ -218,8 +218,7 @@ class ZmpMarkers:
         _set_point(self._com.pose.position, com_in_world)
         self._zmp.header.stamp = stamp
         if zmp_in_world is None:
-            self._zmp.action = Marker.DELETE
-            _set_point(self._zmp.pose.position, (0.0, 0.0, 0.0))
+            self._zmp.action = Marker.DELETE  # (its pose keeps the last ZMP: ignored)
         else:
             self._zmp.action = Marker.ADD
             _set_point(self._zmp.pose.position, zmp_in_world)
@@ -278,8 +277,8 @@ class ZmpMarkers:
         if template is None:
             template = _MarkerPairTemplate(array_msg)
             self._templates[key] = template
-        return template.encode(stamp_ns, com_in_world,
-                               None if zmp_in_world is None else zmp_in_world)
+        zmp = self._zmp.pose.position  # on DELETE: the last ZMP, as in the message path
+        return template.encode(stamp_ns, com_in_world, (zmp.x, zmp.y, zmp.z))
 
 
 def zmp_markers(stamp_ns: int, frame_id: str, com_in_world: Sequence[float],
@@ -550,47 +549,35 @@ class _MarkerPairTemplate:
                 -4.567890123456e-299, -5.678901234567e-299, -6.789012345678e-299)
 
     def __init__(self, array_msg: MarkerArray) -> None:
-        zmp, com = array_msg.markers
-        saved = [(m.header.stamp.sec, m.header.stamp.nanosec, m.pose.position.x,
-                  m.pose.position.y, m.pose.position.z) for m in (zmp, com)]
-        stamp = Time(sec=self._SEC, nanosec=self._NSEC)
+        markers = array_msg.markers
+        saved = [(m.header.stamp, m.pose.position.x, m.pose.position.y, m.pose.position.z)
+                 for m in markers]
         sentinels = iter(self._DOUBLES)
-        patch_zmp = zmp.action == Marker.ADD
-        for marker, patch in ((zmp, patch_zmp), (com, True)):
-            marker.header.stamp = Time(sec=stamp.sec, nanosec=stamp.nanosec)
-            if patch:
-                marker.pose.position.x = next(sentinels)
-                marker.pose.position.y = next(sentinels)
-                marker.pose.position.z = next(sentinels)
-        data = serialize_message(array_msg)
-        stamp_bytes = struct.pack('<iI', self._SEC, self._NSEC)
-        self._stamps = _find_all(data, stamp_bytes, 2)
-        self._positions = []
-        sentinels = iter(self._DOUBLES)
-        for patch in (patch_zmp, True):
-            if patch:
-                first = _find_all(data, struct.pack('<d', next(sentinels)), 1)[0]
-                for _ in range(2):
-                    next(sentinels)
-                self._positions.append(first)
-            else:
-                self._positions.append(None)
-        # restore the message (the Time object is shared again afterwards by build())
-        shared = Time(sec=saved[1][0], nanosec=saved[1][1])
-        for marker, values in zip((zmp, com), saved):
-            marker.header.stamp = shared
-            marker.pose.position.x, marker.pose.position.y, marker.pose.position.z = values[2:]
+        for marker in markers:
+            marker.header.stamp = Time(sec=self._SEC, nanosec=self._NSEC)
+            marker.pose.position.x = next(sentinels)
+            marker.pose.position.y = next(sentinels)
+            marker.pose.position.z = next(sentinels)
+        try:
+            data = serialize_message(array_msg)
+        finally:
+            for marker, (stamp, x, y, z) in zip(markers, saved):
+                marker.header.stamp = stamp
+                marker.pose.position.x, marker.pose.position.y, marker.pose.position.z = x, y, z
+        self._stamps = _find_all(data, struct.pack('<iI', self._SEC, self._NSEC), 2)
+        self._positions = [_find_all(data, struct.pack('<d', value), 1)[0]
+                           for value in self._DOUBLES[::3]]
         self._template = bytes(data)
 
     def encode(self, stamp_ns: int, com_in_world: Sequence[float],
-               zmp_in_world: Optional[Sequence[float]]) -> bytes:
+               zmp_in_world: Sequence[float]) -> bytes:
+        """Return the serialized pair with this stamp [ns], ZMP and COM positions [m]."""
         buffer = bytearray(self._template)
         sec, nanosec = _stamp_values(stamp_ns)
         for offset in self._stamps:
             struct.pack_into('<iI', buffer, offset, sec, nanosec)
         zmp_offset, com_offset = self._positions
-        if zmp_offset is not None:
-            struct.pack_into('<3d', buffer, zmp_offset, *(float(v) for v in zmp_in_world[:3]))
+        struct.pack_into('<3d', buffer, zmp_offset, *(float(v) for v in zmp_in_world[:3]))
         struct.pack_into('<3d', buffer, com_offset, *(float(v) for v in com_in_world[:3]))
         return bytes(buffer)
 
