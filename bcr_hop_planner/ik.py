@@ -49,6 +49,9 @@ def _solve_spd(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 #: Number of weighted task rows: COM (3), left sole (6), right sole (6), trunk (3), L (3).
 N_TASK_ROWS = 21
+#: Largest magnitude accepted in ``q_prev`` and in the sample's targets [m, rad]: beyond it the
+#: Jacobians and the Hessian overflow (1e100 gave a singular matrix, 1e300 a NaN result).
+MAX_ABS_INPUT = 1e6
 _COM, _LEFT, _RIGHT, _TRUNK, _MOMENTUM = (slice(0, 3), slice(3, 9), slice(9, 15),
                                           slice(15, 18), slice(18, 21))
 
@@ -256,8 +259,11 @@ class WeightedIk:
                           f'got {q_prev!r}') from exn
         if q.shape[0] != self.robot.nq:
             raise IkError(f'q_prev must have nq={self.robot.nq} entries, got {q.shape[0]}')
-        if not math.isfinite(q.sum()):
+        if not np.all(np.isfinite(q)):
             raise IkError(f'q_prev must be finite, got q_prev={q.tolist()}')
+        if np.max(np.abs(q)) > MAX_ABS_INPUT:
+            raise IkError(f'q_prev entries must be within +-{MAX_ABS_INPUT:g}, got '
+                          f'q_prev={q.tolist()}')
         norm = math.sqrt(q[3:7] @ q[3:7])
         if abs(norm - 1.0) > 1e-3:
             raise IkError(f'q_prev base quaternion q_prev[3:7] must be unit, got {norm=}')
@@ -268,12 +274,15 @@ class WeightedIk:
         if (isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating))
                 or not math.isfinite(dt) or dt <= 0.0):
             raise IkError(f'dt must be a finite time step > 0 s, got {dt=}')
-        total = (sample.com_position_in_world.sum() + sample.transform_left_sole_to_world.sum()
-                 + sample.transform_right_sole_to_world.sum() + sample.trunk_yaw
-                 + sample.weight_trunk_attitude + sample.weight_angular_momentum)
-        if not math.isfinite(total):
+        targets = (sample.com_position_in_world, sample.transform_left_sole_to_world,
+                   sample.transform_right_sole_to_world)
+        scalars = (sample.trunk_yaw, sample.weight_trunk_attitude,
+                   sample.weight_angular_momentum)
+        if not (all(np.all(np.isfinite(a)) and np.max(np.abs(a)) <= MAX_ABS_INPUT
+                    for a in targets)
+                and all(math.isfinite(x) and abs(x) <= MAX_ABS_INPUT for x in scalars)):
             raise IkError(
-                'sample targets must be finite, got '
+                f'sample targets must be finite and within +-{MAX_ABS_INPUT:g}, got '
                 f'com_position_in_world={sample.com_position_in_world.tolist()}, '
                 f'transform_left_sole_to_world={sample.transform_left_sole_to_world.tolist()}, '
                 f'transform_right_sole_to_world={sample.transform_right_sole_to_world.tolist()}'
@@ -296,7 +305,9 @@ class WeightedIk:
             their tolerances (an unreachable target returns a best effort, never NaN).
 
         Raises:
-            IkError: Invalid input (wrong size or non-finite ``q_prev``, bad ``sample``/``dt``).
+            IkError: Invalid input (wrong size, non-finite or beyond ``MAX_ABS_INPUT``
+                ``q_prev``, bad ``sample``/``dt``), or a numerical failure (singular system,
+                non-finite result) instead of a NaN configuration.
         """
         q_prev = self._check(q_prev, sample, dt)
         model, data, w = self._model, self._data, self.weights
@@ -367,11 +378,17 @@ class WeightedIk:
             np.matmul(jac.T, werr, out=self._rhs[:, 0])
             np.matmul(hessian, posture_step, out=self._rhs[:, 1])
             self._rhs[:, 1] -= w.damping * posture_step
-            solution = _solve_spd(hessian, self._rhs)
-            step = solution[:, 0] + posture_step - solution[:, 1]
-            step = self._bounded_step(q, step)
+            try:
+                solution = _solve_spd(hessian, self._rhs)
+                step = solution[:, 0] + posture_step - solution[:, 1]
+                step = self._bounded_step(q, step)
+            except np.linalg.LinAlgError as exn:
+                raise IkError(f'IK step failed (singular system) at q={q.tolist()}') from exn
             last_step = float(np.abs(step).max())
             q = pin.integrate(model, q, step)
+            # integrate adds the clamped step to the joints; clip the round-off (1 ulp) too,
+            # so that the joints are exactly inside their limits
+            q[joint_q] = np.clip(q[joint_q], self._lower, self._upper)
             iterations += 1
         velocity = displacement / dt
         position_l = math.sqrt(err[3:6] @ err[3:6])
@@ -388,6 +405,8 @@ class WeightedIk:
             'angular_momentum': math.sqrt(err[_MOMENTUM] @ err[_MOMENTUM]) / dt,
         }
         q = np.array(q)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(velocity))):
+            raise IkError(f'IK produced a non-finite configuration from q_prev={q_prev.tolist()}')
         q.setflags(write=False)
         velocity.setflags(write=False)
         return IkResult(q=q, v=velocity, iterations=iterations, residuals=residuals,
