@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import gc
 import os
+import sys
 import threading
 import time
 from typing import Any, Optional
@@ -48,6 +49,7 @@ from bcr_hop_planner.exceptions import BcrError
 
 NS_PER_S = 1_000_000_000
 MAX_BACKLOG_S = 0.1  # wall mode: drop the backlog when this far behind [s]
+SWITCH_INTERVAL_S = 2e-4  # Python GIL switch interval set by main() [s]
 MAX_FUTURE_STAMP_S = 10.0  # inputs stamped further ahead than this are applied at once [s]
 TRAJECTORY_RESEND_S = 1.0  # trajectory markers are re-sent at least this often [s]
 TRAJECTORY_POINTS = 60
@@ -488,6 +490,11 @@ def main(args: Optional[list[str]] = None) -> int:
         # Everything built so far lives as long as the node: keep it out of the cyclic GC,
         # whose full collections otherwise take tens of ms (measured) and stall the ticks.
         gc.freeze()
+        # A thread waiting for the GIL gets it at the latest after the switch interval (5 ms by
+        # default): shorter, the control thread waits less for the executor thread. Measured at
+        # 1 kHz (bench_node, SCHED_FIFO, busy machine): period jitter p99 1030/1077 -> 459/657
+        # us and on-time ticks 83/74 -> 91/79 % in two A/B pairs.
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         node.set_executor_priority()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
@@ -505,5 +512,4 @@ def main(args: Optional[list[str]] = None) -> int:
 
 
 if __name__ == '__main__':
-    import sys
     sys.exit(main())
