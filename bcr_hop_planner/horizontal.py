@@ -26,7 +26,8 @@ polygon and (xZT, yZT) inside the shrunk landing polygon": linear inequalities. 
 ZMP only gets ``1 - exp(-beta wT (T - T2))`` of the way to xZT by T; the planner passes that
 exact, less conservative, version through ``halfplanes``.) If the
 closed-form optimum already satisfies them it is the constrained optimum and OSQP is skipped;
-otherwise a cached OSQP problem (fixed sparsity pattern, updated in place) is solved.
+otherwise OSQP solves it (cached sparsity pattern; a fresh solver per solve, so that a plan
+depends only on its inputs).
 """
 
 from __future__ import annotations
@@ -250,7 +251,13 @@ def polish_qp(p_dense: np.ndarray, q_lin: np.ndarray, a_dense: np.ndarray, lower
 
 
 class _ConstrainedQp:
-    """Cached OSQP problem with a fixed sparsity pattern (8 variables, 4 + 16 rows)."""
+    """The relaxation QP's fixed sparsity pattern (8 variables, 4 + 16 rows).
+
+    The pattern and its index maps are cached; the OSQP solver itself is set up afresh for
+    every solve, because OSQP keeps its data scaling and adaptive rho from earlier problems
+    across ``update()``, which would make a plan depend on the plans before it (and break
+    bag replays). That costs about 0.5 ms, on the constrained path only.
+    """
 
     def __init__(self) -> None:
         from scipy import sparse
@@ -266,25 +273,19 @@ class _ConstrainedQp:
         self._a_rows = self._a_pattern.indices.copy()
         self._a_cols = np.repeat(np.arange(8), np.diff(self._a_pattern.indptr))
         self._p_pattern = sparse.triu(sparse.csc_matrix(np.eye(8)), format='csc')
-        self._solver = None
 
     def solve(self, p_diag: np.ndarray, q_lin: np.ndarray, a_dense: np.ndarray,
               lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
         import osqp
 
-        a_data = a_dense[self._a_rows, self._a_cols]
-        if self._solver is None:
-            self._solver = osqp.OSQP()
-            a = self._a_pattern.copy()
-            a.data = a_data
-            p = self._p_pattern.copy()
-            p.data = p_diag.copy()
-            self._solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False,
-                               eps_abs=1e-9, eps_rel=1e-9, polishing=False, max_iter=20000,
-                               warm_starting=False)
-        else:
-            self._solver.update(Px=p_diag, q=q_lin, Ax=a_data, l=lower, u=upper)
-        result = self._solver.solve(raise_error=False)
+        a = self._a_pattern.copy()
+        a.data = a_dense[self._a_rows, self._a_cols]
+        p = self._p_pattern.copy()
+        p.data = p_diag.copy()
+        solver = osqp.OSQP()
+        solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False, eps_abs=1e-9,
+                     eps_rel=1e-9, polishing=False, max_iter=20000, warm_starting=False)
+        result = solver.solve(raise_error=False)
         status = str(result.info.status)
         if result.x is None or not status.startswith('solved'):
             return None
@@ -294,7 +295,7 @@ class _ConstrainedQp:
                          np.array(result.y))
 
 
-# one cached OSQP problem of each kind per thread (an OSQP object is not thread-safe)
+# the cached sparsity patterns, one set per thread
 _QP_CACHE = threading.local()
 
 
@@ -381,7 +382,10 @@ def relax_constrained(system: BcrSystem, chi_x: np.ndarray, chi_y: np.ndarray,
 
 
 class _CorrectionQp:
-    """Cached OSQP problem of the constrained landing correction (4 variables, 16 rows)."""
+    """The constrained landing correction's sparsity pattern (4 variables, 16 rows).
+
+    As :class:`_ConstrainedQp`: cached pattern, fresh OSQP solver per solve (determinism).
+    """
 
     def __init__(self) -> None:
         from scipy import sparse
@@ -398,27 +402,20 @@ class _CorrectionQp:
         self._p_pattern = sparse.triu(sparse.csc_matrix(p_pattern), format='csc')
         self._p_rows = self._p_pattern.indices.copy()
         self._p_cols = np.repeat(np.arange(4), np.diff(self._p_pattern.indptr))
-        self._solver = None
 
     def solve(self, p_dense: np.ndarray, q_lin: np.ndarray, a_dense: np.ndarray,
               upper: np.ndarray) -> np.ndarray | None:
         import osqp
 
-        a_data = a_dense[self._a_rows, self._a_cols]
-        p_data = p_dense[self._p_rows, self._p_cols]
         lower = np.full(upper.shape, -np.inf)
-        if self._solver is None:
-            self._solver = osqp.OSQP()
-            a = self._a_pattern.copy()
-            a.data = a_data
-            p = self._p_pattern.copy()
-            p.data = p_data
-            self._solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False,
-                               eps_abs=1e-10, eps_rel=1e-10, polishing=False, max_iter=50000,
-                               warm_starting=False)
-        else:
-            self._solver.update(Px=p_data, q=q_lin, Ax=a_data, l=lower, u=upper)
-        result = self._solver.solve(raise_error=False)
+        a = self._a_pattern.copy()
+        a.data = a_dense[self._a_rows, self._a_cols]
+        p = self._p_pattern.copy()
+        p.data = p_dense[self._p_rows, self._p_cols]
+        solver = osqp.OSQP()
+        solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False, eps_abs=1e-10,
+                     eps_rel=1e-10, polishing=False, max_iter=50000, warm_starting=False)
+        result = solver.solve(raise_error=False)
         if result.x is None or not str(result.info.status).startswith('solved'):
             return None
         if not np.all(np.isfinite(result.x)):

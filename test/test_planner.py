@@ -397,3 +397,16 @@ def test_random_goals_never_emit_nan_or_warnings():
             s = plan.sample(t)
             assert np.all(np.isfinite(s.com_position_in_world))
             assert np.all(np.isfinite(s.com_acceleration_in_world))
+
+
+def test_a_plan_depends_only_on_its_inputs_not_on_earlier_plans():
+    start = standing_start()
+    goal = HopGoal(np.array([0.075, 0.04]))  # the constrained correction QP is active
+    first = plan_hop(start, goal)
+    assert first.report.used_qp
+    for x in (0.02, -0.075, 0.06):
+        plan_hop(start, HopGoal(np.array([x, -0.04])), force_qp=True)
+    again = plan_hop(start, goal)
+    assert again.report == first.report
+    assert np.array_equal(again.sample(0.37).com_position_in_world,
+                          first.sample(0.37).com_position_in_world)
