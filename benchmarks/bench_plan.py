@@ -58,14 +58,26 @@ def main() -> None:
         ('paper mode', lambda: plan_hop(start, goal, HopParams(vertical_mode='paper',
                                                                zmp_mode='closed_form'))),
     ]
-    print(f'plan_hop, {args.n} plans per variant, times in ms')
+    print(f'plan_hop, {args.n} plans per variant (variants interleaved, so that machine load '
+          f'hits all alike), times in ms')
     print(f'{"variant":38s} {"median":>8s} {"p99":>8s} {"ratio":>7s}')
-    reference = None
-    for name, fn in variants:
-        times = _time_calls(fn, args.n)
-        median = float(np.median(times))
-        reference = reference or median
-        print(f'{name:38s} {median:8.3f} {float(np.percentile(times, 99)):8.3f} '
+    for _, fn in variants:
+        fn()  # warm up
+    times = np.empty((len(variants), args.n))
+    gc.disable()
+    try:
+        for k in range(args.n):
+            for j, (_, fn) in enumerate(variants):
+                t0 = time.perf_counter_ns()
+                fn()
+                times[j, k] = time.perf_counter_ns() - t0
+    finally:
+        gc.enable()
+    times *= 1e-6
+    reference = float(np.median(times[0]))
+    for (name, _), row in zip(variants, times):
+        median = float(np.median(row))
+        print(f'{name:38s} {median:8.3f} {float(np.percentile(row, 99)):8.3f} '
               f'{median / reference:7.2f}')
     plan = plan_hop(start, goal)
     t_grid = np.random.default_rng(0).uniform(0.0, 0.55, 20000)
