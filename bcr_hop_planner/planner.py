@@ -24,8 +24,15 @@ Pipeline of :func:`plan_hop`:
 6. Landing correction (beyond the paper): the desired end position and velocity fed to the
    relaxation are shifted so that the re-integrated COM ends on the goal position and velocity.
    With z(t) fixed everything is affine, so the closed form needs one 2x2 solve per axis and
-   no extra integration (the RKG end state is an affine map of the ZMP parameters); the
-   constrained mode iterates the same Newton step through the QP (at most 6 times).
+   no extra integration (the RKG end state is an affine map of the ZMP parameters). In the
+   constrained mode, if that exact correction would take the ZMP out of the shrunk polygons,
+   a position-first QP over (xZ0, yZ0, xZT, yZT) (:func:`horizontal.correct_constrained`)
+   is solved instead, and if the executed end still misses the goal by more than
+   ``end_tolerance`` / ``end_velocity_tolerance`` the goal is out of reach: ``InfeasibleGoal``.
+7. Sanity: an executed end more than ``max_hop_distance`` from the goal raises
+   ``InfeasibleGoal(condition='diverged')`` in every mode; all numerics run under
+   ``np.errstate(over/divide/invalid='raise')`` and arithmetic failures become
+   ``InfeasibleGoal(condition='numerics')``.
 """
 
 from __future__ import annotations
