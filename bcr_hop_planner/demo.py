@@ -274,6 +274,20 @@ class _Progress:
             self.stream.flush()
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
+def interrupt_on_signals() -> None:
+    """Make SIGINT and SIGTERM raise KeyboardInterrupt, so ``finally`` blocks run.
+
+    Also when the shell started the command in the background with SIGINT ignored. Call it from
+    a command's main thread only.
+    """
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, _interrupt)
+
+
 def stop_process(process: subprocess.Popen, timeout_s: float = 5.0) -> int:
     """Stop a child started in its own session: SIGINT, then SIGKILL; return its exit code."""
     if process.poll() is None:
@@ -312,6 +326,7 @@ def run_demo(out_dir: Optional[Path | str] = None, settings: DemoSettings = Demo
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
 
     from bcr_hop_planner.replay import LockstepDriver, PER_TICK_OUTPUTS, ros_domain_id
 
@@ -369,7 +384,9 @@ def run_demo(out_dir: Optional[Path | str] = None, settings: DemoSettings = Demo
     state: dict[str, Any] = {}
     began = time.perf_counter()
     try:
-        rclpy.init(args=[], context=context, domain_id=domain)
+        # Ctrl-C stays a KeyboardInterrupt (handled by the finally below), not a context shutdown
+        rclpy.init(args=[], context=context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
         writer = BagWriter(bag_path, topics, {
             CUSTOM_PARAMETERS: _yaml_dump(values), CUSTOM_CONTROL_RATE: str(rate),
             CUSTOM_RECORDED_BY: 'bcr-hop demo'})

@@ -30,6 +30,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from bcr_hop_planner.bag import (
     Bag,
@@ -288,7 +289,8 @@ def replay_bag(path: Path | str, out: Optional[Path | str] = None, tolerance: fl
         raise BagError(f'bag {recorded.path} has no output topic of the planner')
     domain = ros_domain_id() if domain_id is None else int(domain_id)
     context = rclpy.Context()
-    rclpy.init(args=[], context=context, domain_id=domain)
+    rclpy.init(args=[], context=context, domain_id=domain,
+               signal_handler_options=SignalHandlerOptions.NO)
     writer = BagWriter(out, [CLOCK_TOPIC, *PLANNER_INPUTS, *outputs], {
         CUSTOM_PARAMETERS: _yaml_dump(values), CUSTOM_RECORDED_BY: 'bcr-hop replay',
         CUSTOM_CONTROL_RATE: str(values.get('control_rate_hz', ''))})

@@ -97,7 +97,8 @@ def test_plot_command_writes_the_plots_of_a_bag(tmp_path, capsys):
     assert len([line for line in out.splitlines() if re.match(r'\s+\d+ ', line)]) == 2
 
 
-def test_ctrl_c_stops_the_demo_and_its_node(tmp_path):
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_or_sigterm_stops_the_demo_and_its_node(tmp_path, signum):
     env = dict(os.environ)
     process = subprocess.Popen(
         [sys.executable, '-m', 'bcr_hop_planner.cli', 'demo', '--out', str(tmp_path / 'out'),
@@ -116,7 +117,7 @@ def test_ctrl_c_stops_the_demo_and_its_node(tmp_path):
             if pid is not None and '[demo] t=' in line:
                 break
         assert pid is not None and _alive(pid), ''.join(lines)
-        process.send_signal(signal.SIGINT)
+        process.send_signal(signum)
         process.communicate(timeout=30)
     finally:
         if process.poll() is None:

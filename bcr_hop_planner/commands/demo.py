@@ -39,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo; 0 when every goal was handled."""
-    from bcr_hop_planner.demo import DEFAULT_SEQUENCE, DemoSettings, parse_sequence, run_demo
+    from bcr_hop_planner.demo import (DEFAULT_SEQUENCE, DemoSettings, interrupt_on_signals,
+                                      parse_sequence, run_demo)
     from bcr_hop_planner.replay import parse_overrides
     sequence = parse_sequence(args.sequence) if args.sequence else DEFAULT_SEQUENCE
     settings = DemoSettings(
@@ -48,5 +49,6 @@ def run(args: argparse.Namespace) -> int:
         diagnostics_every_tick=args.diagnostics_rate == 'tick', settle_s=args.settle,
         first_batch=args.first_batch, clock_step_ticks=args.clock_step,
         plots=not args.no_plots, com_feedback=not args.no_com_feedback)
+    interrupt_on_signals()
     result = run_demo(args.out, settings, progress=not args.quiet)
     return 0 if result.hops_completed + result.goals_rejected >= len(sequence) else 1

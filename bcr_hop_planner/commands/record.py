@@ -26,21 +26,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='seconds to discover publishers (their QoS) before subscribing')
 
 
-def _node_parameters(node, name: str, timeout_s: float = 3.0) -> dict:
+def _node_parameters(node, executor, name: str, timeout_s: float = 3.0) -> dict:
     """Ask a running node for all its parameters; {} when it does not answer."""
-    import rclpy
     from rclpy.parameter import parameter_value_to_python
     from rclpy.parameter_client import AsyncParameterClient
     client = AsyncParameterClient(node, name)
     if not client.wait_for_services(timeout_sec=timeout_s):
         return {}
     future = client.list_parameters(depth=0)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+    executor.spin_until_future_complete(future, timeout_sec=timeout_s)
     if not future.done() or future.result() is None:
         return {}
     names = list(future.result().result.names)
     future = client.get_parameters(names)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+    executor.spin_until_future_complete(future, timeout_sec=timeout_s)
     if not future.done() or future.result() is None:
         return {}
     values = [parameter_value_to_python(v) for v in future.result().values]
@@ -50,30 +49,36 @@ def _node_parameters(node, name: str, timeout_s: float = 3.0) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Record until the duration elapsed or Ctrl-C; print the message counts."""
-    import yaml
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    import yaml
 
     from bcr_hop_planner.bag import (BagWriter, CUSTOM_PARAMETERS, CUSTOM_RECORDED_BY,
                                      flat_parameters, PLANNER_TOPICS)
     from bcr_hop_planner.recorder import Recorder
     from bcr_hop_planner.replay import ros_domain_id
+    from bcr_hop_planner.demo import interrupt_on_signals
+    interrupt_on_signals()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     domain = ros_domain_id()
-    rclpy.init(args=[])
-    node = Node('bcr_hop_record')
-    executor = SingleThreadedExecutor()
+    values = (flat_parameters(args.params_file.read_text('utf8'))
+              if args.params_file is not None else None)
+    context = rclpy.Context()
+    # Ctrl-C stays a KeyboardInterrupt: the bag is closed in the finally below
+    rclpy.init(args=[], context=context, domain_id=domain,
+               signal_handler_options=SignalHandlerOptions.NO)
+    node = Node('bcr_hop_record', context=context)
+    executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    writer = None
+    writer = recorder = None
     try:
         end = time.monotonic() + max(0.0, args.discovery)
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
-        if args.params_file is not None:
-            values = flat_parameters(args.params_file.read_text('utf8'))
-        else:
-            values = _node_parameters(node, args.node)
+        if values is None:
+            values = _node_parameters(node, executor, args.node)
         custom = {CUSTOM_RECORDED_BY: 'bcr-hop record'}
         if values:
             custom[CUSTOM_PARAMETERS] = yaml.safe_dump(values, default_flow_style=None)
@@ -81,20 +86,23 @@ def run(args: argparse.Namespace) -> int:
         recorder = Recorder(node, writer, PLANNER_TOPICS)
         print(f'recording {len(PLANNER_TOPICS)} topics on ROS_DOMAIN_ID={domain} into '
               f'{args.out}' + ('' if values else ' (node parameters not found: replay will use '
-                               'the defaults)'), file=sys.stderr)
+                               'the defaults)'), file=sys.stderr, flush=True)
         stop = None if args.duration is None else time.monotonic() + args.duration
-        try:
-            while stop is None or time.monotonic() < stop:
-                executor.spin_once(timeout_sec=0.05)
-        except KeyboardInterrupt:
-            pass
-        recorder.destroy()
+        while stop is None or time.monotonic() < stop:
+            executor.spin_once(timeout_sec=0.05)
+    except KeyboardInterrupt:
+        pass
     finally:
+        if recorder is not None:
+            recorder.destroy()
         if writer is not None:
             writer.close()
         node.destroy_node()
         executor.shutdown()
-        rclpy.try_shutdown()
+        rclpy.try_shutdown(context=context)
+    if writer is None:
+        print('interrupted before recording started: no bag written', file=sys.stderr)
+        return 130
     counts = ', '.join(f'{name} {count}' for name, count in writer.counts.items() if count)
     print(f'wrote {args.out}: {counts or "no message"}')
     return 0
