@@ -120,9 +120,20 @@ class LockstepDriver:
             self.executor.spin_once(timeout_sec=0.01)
 
     def wait_for_discovery(self, node_publishes: Sequence[str], clock_subscribers: int,
-                           input_subscribers: Sequence[str], timeout_s: float = 20.0) -> None:
-        """Wait until the planner's publishers and subscriptions are matched with ours."""
-        recorder_subs = {name: sub for name, sub in self.recorder.subscriptions.items()}
+                           input_subscribers: Sequence[str], timeout_s: float = 20.0,
+                           stale_wait_s: float = 30.0) -> None:
+        """Wait until the planner's publishers and subscriptions are matched with ours.
+
+        Then make sure no other node is in the way: an output that arrives before the first
+        ``/clock`` comes from another (running) node, an error at once; a second publisher of
+        an output or of ``/clock`` may be a node that was killed and whose DDS lease has not
+        expired yet, so it is given ``stale_wait_s`` to disappear.
+
+        Raises:
+            BagError: Not matched within ``timeout_s``, or another node publishes.
+        """
+        recorder_subs = dict(self.recorder.subscriptions)
+        domain = os.environ.get('ROS_DOMAIN_ID', '')
 
         def matched() -> bool:
             if self.publishers['/clock'].get_subscription_count() < clock_subscribers:
@@ -135,14 +146,23 @@ class LockstepDriver:
         settle = time.monotonic() + 0.3
         while time.monotonic() < settle:
             self.executor.spin_once(timeout_sec=0.02)
-        crowded = {name: recorder_subs[name].get_publisher_count() for name in node_publishes
-                   if recorder_subs[name].get_publisher_count() > 1}
-        clocks = self.node.count_publishers('/clock')
-        if crowded or clocks > 1:
-            raise BagError(
-                f'another node publishes on this ROS domain ({os.environ.get("ROS_DOMAIN_ID")}): '
-                f'publishers {crowded or ""} /clock x{clocks}; stop it or use another '
-                f'ROS_DOMAIN_ID')
+        early = {name: count for name, count in self.recorder.counts.items() if count}
+        if early:
+            raise BagError(f'another node publishes on ROS_DOMAIN_ID={domain} before any /clock '
+                           f'was sent ({early}); stop it or use another ROS_DOMAIN_ID')
+
+        def alone() -> bool:
+            return (all(recorder_subs[name].get_publisher_count() == 1
+                        for name in node_publishes)
+                    and self.node.count_publishers('/clock') == 1)
+        try:
+            self.spin_until(alone, stale_wait_s, 'other publishers to go away')
+        except BagError:
+            crowded = {name: recorder_subs[name].get_publisher_count()
+                       for name in node_publishes}
+            raise BagError(f'another node publishes on ROS_DOMAIN_ID={domain}: publishers '
+                           f'{crowded}, /clock x{self.node.count_publishers("/clock")}; stop it '
+                           f'or use another ROS_DOMAIN_ID') from None
 
     def send(self, topic: str, message: Any, log_time_ns: int, record: bool = True,
              ack_timeout_s: Optional[float] = None) -> None:
@@ -189,6 +209,11 @@ class LockstepDriver:
                 resend = now + 1.0
             self.executor.spin_once(timeout_sec=0.005)
         self.tick_wall_s.append(time.perf_counter() - began)
+        ahead = {name: stamp for name, stamp in self.recorder.latest_stamp_ns.items()
+                 if stamp > clock_ns}
+        if ahead:
+            raise BagError(f'outputs stamped after the clock ({clock_ns} ns): {ahead}; another '
+                           f'node publishes on ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}')
 
     def outputs_at(self, stamp_ns: int, topics: Sequence[str] = PER_TICK_OUTPUTS) -> bool:
         """Whether every topic in ``topics`` has been recorded up to ``stamp_ns``."""

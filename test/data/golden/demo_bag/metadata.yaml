@@ -3,16 +3,17 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data:
     bcr_hop/control_rate_hz: '500'
-    bcr_hop/parameters_yaml: "com_state_timeout_s: 0.1\ncontrol_rate_hz: 500\ndiagnostics_rate_hz:
-      10.0\nfeet.half_separation: 0.0485\nfeet.length: 0.1\nfeet.width: 0.055\ngoal_queue_size:
-      16\nhop.T: 0.5\nhop.T1: 0.2\nhop.T2: 0.3\nhop.beta: 1.5\nhop.end_tolerance:
-      0.002\nhop.end_velocity_tolerance: 0.05\nhop.fz_margin: 0.5\nhop.fz_window:
-      0.25\nhop.gravity: 9.8\nhop.landing_correction: true\nhop.lift_height: 0.02\n\
-      hop.max_ground_change: 0.05\nhop.max_hop_distance: 0.15\nhop.max_yaw_change:
-      0.8\nhop.q: [1.0, 2.0, 0.2, 0.1]\nhop.rkg_steps_per_phase: 100\nhop.vertical_mode:
-      default\nhop.z1: 0.27\nhop.z2: 0.28\nhop.zT: 0.27\nhop.zmp_margin: 0.005\nhop.zmp_mode:
-      constrained\nrealtime_priority: 0\nstart.com_height: 0.26\nstart.x: 0.0\nstart.y:
-      0.0\nstart.yaw: 0.0\ntiming_log_path: ''\nurdf_path: ''\nworld_frame: world\n"
+    bcr_hop/parameters_yaml: "com_state_max_deviation_m: 0.15\ncom_state_timeout_s:
+      0.1\ncontrol_rate_hz: 500\ndiagnostics_rate_hz: 10.0\nfeet.half_separation:
+      0.0485\nfeet.length: 0.1\nfeet.width: 0.055\ngoal_queue_size: 16\nhop.T: 0.5\n\
+      hop.T1: 0.2\nhop.T2: 0.3\nhop.beta: 1.5\nhop.end_tolerance: 0.002\nhop.end_velocity_tolerance:
+      0.05\nhop.fz_margin: 0.5\nhop.fz_window: 0.25\nhop.gravity: 9.8\nhop.landing_correction:
+      true\nhop.lift_height: 0.02\nhop.max_ground_change: 0.05\nhop.max_hop_distance:
+      0.15\nhop.max_yaw_change: 0.8\nhop.q: [1.0, 2.0, 0.2, 0.1]\nhop.rkg_steps_per_phase:
+      100\nhop.vertical_mode: default\nhop.z1: 0.27\nhop.z2: 0.28\nhop.zT: 0.27\n\
+      hop.zmp_margin: 0.005\nhop.zmp_mode: constrained\nlimit_output: false\nrealtime_priority:
+      0\nstart.com_height: 0.26\nstart.x: 0.0\nstart.y: 0.0\nstart.yaw: 0.0\ntiming_log_path:
+      ''\nurdf_path: ''\nworld_frame: world\n"
     bcr_hop/recorded_by: bcr-hop demo
   duration:
     nanoseconds: 1300000000
