@@ -11,10 +11,15 @@ Behaviour:
   :meth:`~HopController.push_com_estimate` take a ``stamp_s``; the input takes effect at the
   first tick with ``t >= stamp_s`` (``None``: at the next tick). Same inputs at the same stamps
   give bit-identical outputs.
-- **Goal queue.** Bounded by ``goal_queue_size``. Overflow policy: *reject the newest* (the
-  incoming goal is refused with reason ``'queue_full'``; the queued ones keep their order).
+- **Goal queue.** Bounded by ``goal_queue_size``, counting the goals received but not yet
+  taken in (future stamps). Overflow policy: *reject the newest* (the incoming goal is refused
+  with reason ``'queue_full'`` when it is pushed; the queued ones keep their order).
   Every rejection is counted per reason in :attr:`HopController.rejection_counts` and the most
   recent ones are kept in :attr:`HopController.recent_rejections`.
+- **COM estimates.** An estimate not yet taken in is replaced by a newer one with the same
+  stamp; at most ``MAX_PENDING_ESTIMATES`` wait. An estimate farther than
+  ``com_state_max_deviation_m`` from the COM reference is implausible: it is ignored and
+  counted (``com_estimates_rejected``).
 - **Hop sequencing.** When a hop ends (``t - t_start >= plan.duration``) the next queued goal is
   planned *at that tick* and starts at once, so consecutive hops do not stop in between.
 - **Replanning.** Each hop is planned from the latest COM estimate, position and velocity
@@ -49,6 +54,8 @@ from bcr_hop_planner.sample import PlanSample
 
 # Reasons a goal can be rejected (keys of HopController.rejection_counts).
 REJECTION_REASONS = ('queue_full', 'infeasible', 'invalid', 'model', 'internal')
+# COM estimates stamped ahead that may wait to be taken in (more are ignored and counted).
+MAX_PENDING_ESTIMATES = 64
 # Tolerance of the hop-end test, so that tick times like k * 0.002 end a hop on its tick [s].
 TIME_EPSILON_S = 1e-9
 # What the controller is doing at a tick.
@@ -66,6 +73,9 @@ class ControllerSettings:
         recent_rejections_kept: How many recent rejections are remembered [-], >= 1.
         limit_output: Pass every IK output through :class:`bcr_hop_planner.safety.
             OutputLimiter` (URDF velocity and position limits, NaN hold) before it is used.
+        com_state_max_deviation_m: A COM estimate farther than this from the COM reference of
+            the tick that takes it in is implausible and ignored (counted in
+            :attr:`HopController.com_estimates_rejected`) [m], > 0.
     """
 
     control_rate_hz: float = 500.0
@@ -73,6 +83,7 @@ class ControllerSettings:
     goal_queue_size: int = 16
     recent_rejections_kept: int = 10
     limit_output: bool = False
+    com_state_max_deviation_m: float = 0.15
 
     def __post_init__(self) -> None:
         """Validate; raise ConfigError naming the bad value."""
@@ -86,6 +97,11 @@ class ControllerSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f'{name} must be an integer >= 1, got {name}={value!r}')
+        deviation = self.com_state_max_deviation_m
+        if (not isinstance(deviation, (int, float)) or not math.isfinite(deviation)
+                or deviation <= 0.0):
+            raise ConfigError(f'com_state_max_deviation_m must be > 0 m, got {deviation=}')
+        object.__setattr__(self, 'com_state_max_deviation_m', float(deviation))
         if not isinstance(self.limit_output, (bool, np.bool_)):
             raise ConfigError(f'limit_output must be a bool, got {self.limit_output!r}')
         object.__setattr__(self, 'control_rate_hz', float(rate))
@@ -262,6 +278,7 @@ class HopController:
         self.recent_rejections: deque[Rejection] = deque(maxlen=settings.recent_rejections_kept)
         self.cancelled_goals = 0
         self.hops_completed = 0
+        self.com_estimates_rejected = 0
         self._ik_module = ik_module
         self._ik_weights = weights
         self._ik = solver
@@ -271,9 +288,12 @@ class HopController:
         self._pending_robot: Any = None
         self._queue: deque[HopGoal] = deque()
         self._inputs: list[_Pending] = []
+        self._pending_goals = 0
+        self._push_rejections: list[Rejection] = []
         self._seq = 0
         self._reference = start
         self._estimate: Optional[ComState] = None
+        self._estimate_error = ''
         self._estimate_t = -math.inf
         self._plan: Any = None
         self._plan_t0 = 0.0
@@ -290,15 +310,46 @@ class HopController:
 
     # ------------------------------------------------------------------ inputs
     def push_goal(self, goal: HopGoal, stamp_s: Optional[float] = None) -> None:
-        """Queue one goal, taken in at the first tick with ``t >= stamp_s`` (None: next tick)."""
-        self._push('goal', goal, stamp_s)
+        """Queue one goal, taken in at the first tick with ``t >= stamp_s`` (None: next tick).
+
+        A goal that does not fit (queue plus goals not yet taken in) is rejected at once.
+        """
+        self.push_goals((goal,), stamp_s)
 
     def push_goals(self, goals: Sequence[HopGoal], stamp_s: Optional[float] = None) -> None:
         """Queue a sequence of goals at once (each one counts against the queue size)."""
-        self._push('goals', tuple(goals), stamp_s)
+        accepted = []
+        t = self._last_t if math.isfinite(self._last_t) else 0.0
+        for goal in goals:
+            if not isinstance(goal, HopGoal):
+                self._push_rejections.append(self.reject(
+                    t, 'invalid', f'goal must be a HopGoal, got {type(goal).__name__}'))
+            elif len(self._queue) + self._pending_goals + len(accepted) >= \
+                    self.settings.goal_queue_size:
+                self._push_rejections.append(self._queue_full(t, goal))
+            else:
+                accepted.append(goal)
+        if accepted:
+            self._pending_goals += len(accepted)
+            self._push('goals', tuple(accepted), stamp_s)
 
     def push_com_estimate(self, com: ComState, stamp_s: Optional[float] = None) -> None:
-        """Give the latest COM estimate, valid from ``stamp_s`` (None: from the next tick)."""
+        """Give the latest COM estimate, valid from ``stamp_s`` (None: from the next tick).
+
+        It replaces an estimate received earlier, not yet taken in, with the same stamp (it would
+        never be seen); at most ``MAX_PENDING_ESTIMATES`` wait (then the new one is ignored).
+        """
+        if stamp_s is not None:
+            stamp_s = float(stamp_s)
+            if not math.isfinite(stamp_s):
+                stamp_s = None
+        self._inputs = [item for item in self._inputs
+                        if not (item.kind == 'com' and item.stamp_s == stamp_s)]
+        if sum(item.kind == 'com' for item in self._inputs) >= MAX_PENDING_ESTIMATES:
+            self.com_estimates_rejected += 1  # like goals: the newest is refused
+            self._estimate_error = (f'COM estimate ignored: {MAX_PENDING_ESTIMATES} estimates '
+                                    f'stamped ahead are already waiting')
+            return
         self._push('com', com, stamp_s)
 
     def reject(self, t: float, reason: str, message: str,
@@ -334,17 +385,10 @@ class HopController:
 
         The hop in flight finishes, then the controller settles into the standing hold.
         """
-        dropped = len(self._queue)
+        dropped = len(self._queue) + self._pending_goals
         self._queue.clear()
-        kept = []
-        for item in self._inputs:
-            if item.kind == 'goal':
-                dropped += 1
-            elif item.kind == 'goals':
-                dropped += len(item.payload)
-            else:
-                kept.append(item)
-        self._inputs = kept
+        self._inputs = [item for item in self._inputs if item.kind == 'com']
+        self._pending_goals = 0
         self.cancelled_goals += dropped
         return dropped
 
@@ -357,8 +401,12 @@ class HopController:
     @property
     def busy(self) -> bool:
         """True while a hop is in flight or goals are queued."""
-        return self._plan is not None or bool(self._queue) or any(
-            item.kind != 'com' for item in self._inputs)
+        return self._plan is not None or bool(self._queue) or self._pending_goals > 0
+
+    @property
+    def pending_goals(self) -> int:
+        """Goals received but not yet taken in (stamped in the future)."""
+        return self._pending_goals
 
     @property
     def reference_state(self) -> StartState:
@@ -388,7 +436,8 @@ class HopController:
         Returns:
             The tick's output; ``error`` is non-empty when something was handled.
         """
-        rejections: list[Rejection] = []
+        rejections: list[Rejection] = self._push_rejections
+        self._push_rejections = []
         errors: list[str] = []
         try:
             t = float(t)
@@ -403,6 +452,9 @@ class HopController:
         new_plan = False
         try:
             self._take_inputs(t, rejections)
+            if self._estimate_error:
+                errors.append(self._estimate_error)
+                self._estimate_error = ''
             if (self._plan is not None
                     and t - self._plan_t0 >= self._plan.duration - TIME_EPSILON_S):
                 self._finish_hop(t)
@@ -436,23 +488,35 @@ class HopController:
         due.sort(key=lambda item: (t if item.stamp_s is None else item.stamp_s, item.seq))
         for item in due:
             if item.kind == 'com':
-                self._estimate = item.payload
-                self._estimate_t = t if item.stamp_s is None else item.stamp_s
+                self._take_estimate(t, item)
                 continue
-            goals = (item.payload,) if item.kind == 'goal' else item.payload
-            for goal in goals:
-                if not isinstance(goal, HopGoal):
-                    rejections.append(self.reject(
-                        t, 'invalid', f'goal must be a HopGoal, got {type(goal).__name__}'))
-                elif len(self._queue) >= self.settings.goal_queue_size:
-                    rejections.append(self.reject(
-                        t, 'queue_full',
-                        f'goal queue is full (goal_queue_size='
-                        f'{self.settings.goal_queue_size}); goal at '
-                        f'{goal.landing_midpoint_in_world.tolist()} rejected (newest dropped)',
-                        goal))
+            self._pending_goals -= len(item.payload)
+            for goal in item.payload:
+                if len(self._queue) >= self.settings.goal_queue_size:  # filled meanwhile
+                    rejections.append(self._queue_full(t, goal))
                 else:
                     self._queue.append(goal)
+
+    def _queue_full(self, t: float, goal: HopGoal) -> Rejection:
+        return self.reject(
+            t, 'queue_full', f'goal queue is full (goal_queue_size='
+            f'{self.settings.goal_queue_size}); goal at '
+            f'{goal.landing_midpoint_in_world.tolist()} rejected (newest dropped)', goal)
+
+    def _take_estimate(self, t: float, item: _Pending) -> None:
+        estimate: ComState = item.payload
+        reference = (self._last_safe_sample.com_position_in_world
+                     if self._last_safe_sample is not None
+                     else self._reference.com.position_in_world)
+        deviation = float(np.linalg.norm(estimate.position_in_world - reference))
+        if deviation > self.settings.com_state_max_deviation_m:
+            self.com_estimates_rejected += 1
+            self._estimate_error = (
+                f'COM estimate ignored: {deviation:.3f} m from the COM reference '
+                f'(> com_state_max_deviation_m={self.settings.com_state_max_deviation_m})')
+            return
+        self._estimate = estimate
+        self._estimate_t = t if item.stamp_s is None else item.stamp_s
 
     def _finish_hop(self, t: float) -> None:
         plan = self._plan

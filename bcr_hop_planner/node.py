@@ -113,9 +113,11 @@ class HopPlannerNode(Node):
         self.pub_zmp = self.create_publisher(PointStamped, 'zmp_reference', 10)
         self.pub_base = self.create_publisher(PoseStamped, 'base_pose', 10)
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # KEEP_ALL: a burst of goals is never overwritten in the reader history (reliable flow
+        # control throttles the sender instead), so every goal sent is queued or rejected.
         goal_qos = QoSProfile(depth=max(10, config.settings.goal_queue_size),
                               reliability=ReliabilityPolicy.RELIABLE,
-                              history=HistoryPolicy.KEEP_LAST)
+                              history=HistoryPolicy.KEEP_ALL)
         self.create_subscription(Odometry, 'com_state', self.com_state_callback,
                                  qos_profile_sensor_data)
         self.create_subscription(PoseStamped, 'hop_goal', self.hop_goal_callback, goal_qos)
@@ -391,6 +393,8 @@ class HopPlannerNode(Node):
             'zmp_margin_m': out.zmp_margin_m, 'rejected_total': sum(counts.values()),
             **{f'rejected_{reason}': count for reason, count in counts.items()},
             'last_rejection': self._last_rejection, 'cancelled_goals': controller.cancelled_goals,
+            'pending_goals': controller.pending_goals,
+            'com_estimates_rejected': controller.com_estimates_rejected,
             'last_error': self._last_error, 'output_limited': out.limit_message,
             'ticks': self.ticks,
             'ticks_late': self._late_ticks, 'ticks_skipped': self.ticks_skipped,

@@ -152,6 +152,9 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
               'output', read_only=True),
     ParamSpec('com_state_timeout_s', 0.1, 's', 'age after which the COM estimate is stale and '
               'hops are planned from the reference state', 0.001, 60.0),
+    ParamSpec('com_state_max_deviation_m', 0.15, 'm', 'a COM estimate farther than this from '
+              'the COM reference is implausible and ignored (counted in diagnostics)',
+              0.001, 10.0),
     ParamSpec('goal_queue_size', 16, '-', 'maximum queued goals; the newest is rejected when '
               'full', 1, 1000, True),
     ParamSpec('limit_output', False, '-', 'pass every IK output through the safety '
@@ -255,7 +258,9 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
         raise ConfigError(f'control_rate_hz must be an integer [Hz], got {rate!r}')
     settings = ControllerSettings(float(rate), float(merged['com_state_timeout_s']),
                                   int(merged['goal_queue_size']),
-                                  limit_output=bool(merged['limit_output']))
+                                  limit_output=bool(merged['limit_output']),
+                                  com_state_max_deviation_m=float(
+                                      merged['com_state_max_deviation_m']))
     world_frame = str(merged['world_frame'])
     if not world_frame:
         raise ConfigError("world_frame must not be empty, got world_frame=''")

@@ -7,6 +7,7 @@
     control_rate_hz: 500  # [Hz] control tick rate; every output topic is published at this rate (tick k at t0 + k * 1e9 // rate ns)
     world_frame: 'world'  # [-] frame of com_state, hop_goal(s) and of every output
     com_state_timeout_s: 0.1  # [s] age after which the COM estimate is stale and hops are planned from the reference state
+    com_state_max_deviation_m: 0.15  # [m] a COM estimate farther than this from the COM reference is implausible and ignored (counted in diagnostics)
     goal_queue_size: 16  # [-] maximum queued goals; the newest is rejected when full
     limit_output: false  # [-] pass every IK output through the safety OutputLimiter (URDF velocity and position limits, NaN hold) before publishing
     urdf_path: ''  # [-] URDF of the robot; empty = the shipped robot (a robot_description message replaces it)

@@ -159,6 +159,37 @@ class FailingIk:
         raise IkError('unreachable target (test double)')
 
 
+def test_an_implausible_com_estimate_is_ignored_counted_and_reported(robot):
+    controller = make(robot)
+    controller.push_com_estimate(ComState(np.array([0.001, 0.0, 0.26])), stamp_s=0.0)
+    controller.step(0.0)
+    controller.push_com_estimate(ComState(np.array([1.0, 0.0, 0.26])), stamp_s=DT)
+    controller.push_goal(goal(0.03))
+    out = controller.step(DT)
+    assert controller.com_estimates_rejected == 1 and 'COM estimate ignored' in out.error
+    assert out.new_plan and out.planned_from == 'estimate'  # the previous, plausible one
+    np.testing.assert_array_equal(out.plan.start.com.position_in_world, [0.001, 0.0, 0.26])
+
+
+def test_goals_stamped_ahead_count_against_the_queue_and_estimates_are_bounded(robot):
+    controller = make(robot, goal_queue_size=3)
+    for k in range(10):
+        controller.push_goal(goal(0.03), stamp_s=5.0)
+        controller.push_com_estimate(ComState(np.array([0.0, 0.0, 0.26 + 1e-4 * k])),
+                                     stamp_s=5.0)
+    assert controller.pending_goals == 3 and len(controller._inputs) == 4  # one estimate
+    for k in range(100):  # distinct stamps all wait, up to a bound
+        controller.push_com_estimate(ComState(np.array([0.0, 0.0, 0.26])), stamp_s=6.0 + k)
+    assert sum(item.kind == 'com' for item in controller._inputs) == 64
+    assert controller.com_estimates_rejected == 100 - 63
+    out = controller.step(0.0)
+    assert [r.reason for r in out.rejections] == ['queue_full'] * 7
+    assert controller.rejection_counts['queue_full'] == 7
+    out = controller.step(5.0)
+    assert out.new_plan and controller.queue_length == 2 and controller.pending_goals == 0
+    np.testing.assert_allclose(out.plan.start.com.position_in_world, [0.0, 0.0, 0.2609])
+
+
 def test_step_never_raises_and_holds_the_last_safe_posture(robot):
     controller = make(robot)
     good = controller.step(0.0)
@@ -174,7 +205,7 @@ def test_step_never_raises_and_holds_the_last_safe_posture(robot):
 
 
 def test_a_com_estimate_below_the_ground_is_reported_and_the_hop_uses_the_reference(robot):
-    controller = make(robot)
+    controller = make(robot, com_state_max_deviation_m=1.0)
     controller.push_com_estimate(ComState(np.array([0.0, 0.0, -0.5])), stamp_s=0.0)
     controller.push_goal(goal(0.03))
     out = controller.step(0.0)
