@@ -175,6 +175,7 @@ class DemoResult:
         goals_rejected: Goals the node rejected.
         node_pid: Process id the node had (it has been stopped).
         node_exit_code: Exit code of the node.
+        rows: The table's rows (:class:`bcr_hop_planner.plots.HopRow`).
     """
 
     out_dir: Path
@@ -190,6 +191,7 @@ class DemoResult:
     goals_rejected: int
     node_pid: int
     node_exit_code: int
+    rows: tuple = ()
 
 
 def default_params_file() -> Path:
@@ -605,7 +607,7 @@ def _analyse(out_dir: Path, bag_path: Path, settings: DemoSettings, state: Mappi
     stream.flush()
     return DemoResult(out_dir, bag_path, table, tuple(written), int(state['ticks']),
                       float(state['sim_s']), wall, p50, p99, int(state['hops_done']),
-                      int(state['rejected']), pid, code)
+                      int(state['rejected']), pid, code, tuple(rows))
 
 
 def _yaml_dump(values: Mapping[str, Any]) -> str:

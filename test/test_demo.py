@@ -73,6 +73,17 @@ def test_the_demo_records_every_topic_and_writes_table_and_plots(demo):
         assert path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 10_000
     assert (result.out_dir / 'node.log').stat().st_size > 0
     assert '[demo] t=' in text  # progress was shown
+    # what the table says is physically sensible for these small hops
+    assert len(result.rows) == result.hops_completed
+    for row in result.rows:
+        m = row.metrics
+        assert m.goal is not None
+        assert m.landing_com_error_fk < 5e-3, table  # whole-body COM lands on the goal
+        assert m.min_zmp_margin > 0.0, table  # planned ZMP inside the soles in support
+        assert 0.0 <= m.max_angular_momentum < 0.05, table  # [kg m^2/s]
+        assert 0.05 < m.flight_time < 0.15, table  # T2 - T1 = 0.1 s
+        assert 0.0 < row.ik_ms_p50 <= row.ik_ms_p99, table
+        assert row.timed_ticks > 100 and 0 <= row.ticks_late <= row.timed_ticks
 
 
 def test_the_node_is_stopped_after_the_demo(demo):
@@ -142,3 +153,39 @@ def test_sequences_parse_and_bad_ones_are_rejected():
                 {'settle_s': -1.0}, {'timeout_s': 0.0}):
         with pytest.raises(BagError, match=next(iter(bad))):
             DemoSettings(**bad)
+
+
+def test_polygon_margin_and_hull_properties():
+    import numpy as np
+
+    from bcr_hop_planner.config import FootGeometry
+    from bcr_hop_planner.plots import convex_hull, polygon_margin, sole_corners
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        points = rng.normal(size=(12, 2))
+        hull = convex_hull(points)
+        # counter-clockwise and containing every point (margin >= 0, == 0 on the vertices)
+        area = 0.5 * np.sum(hull[:, 0] * np.roll(hull[:, 1], -1)
+                            - np.roll(hull[:, 0], -1) * hull[:, 1])
+        assert area > 0
+        assert all(polygon_margin(p, hull) >= -1e-12 for p in points)
+        assert min(abs(polygon_margin(v, hull)) for v in hull) < 1e-12
+    feet = FootGeometry()
+    yaw = float(rng.uniform(-3, 3))
+    corners = sole_corners(np.array([0.1, -0.2, 0.0]), yaw, feet)
+    # the centre of a sole is half its width away from its long edges
+    assert np.isclose(polygon_margin(np.array([0.1, -0.2]), corners), feet.width / 2)
+    outside = np.array([0.1, -0.2]) + 0.2 * np.array([np.cos(yaw), np.sin(yaw)])
+    assert np.isclose(polygon_margin(outside, corners), feet.length / 2 - 0.2)
+
+
+def test_hops_are_named_from_their_displacement():
+    from bcr_hop_planner.plots import describe_goal, Goal
+    start = Goal(0.0, 0.0, 0.0, 0.0, 0)
+    names = [describe_goal(Goal(x, y, yaw, 0.0, 0), start) for x, y, yaw in (
+        (0.05, 0, 0), (-0.03, 0, 0), (0, 0.04, 0), (0.03, 0.03, 0), (0, 0, 0.3), (0, 0, 0),
+        (0.05, 0, 0.2))]
+    assert names == ['forward', 'backward', 'lateral', 'diagonal', 'turn', 'in place',
+                     'forward + turn']
+    # relative to the previous heading: facing +y, a step along +y is forward
+    assert describe_goal(Goal(0.0, 0.05, 1.5708, 0.0, 0), Goal(0, 0, 1.5708, 0, 0)) == 'forward'
