@@ -225,7 +225,8 @@ class HopPlannerNode(Node):
             rejection = self.controller.reject(t, 'invalid', f'{topic}: {exn}')
         self._last_rejection = f'{rejection.reason}: {rejection.message}'
         self._last_rejection_ns = self.last_tick_stamp_ns
-        self.get_logger().warning(f'goal rejected ({rejection.reason}): {rejection.message}')
+        self.get_logger().warning(f'goal rejected ({rejection.reason}): {rejection.message}',
+                                  throttle_duration_sec=1.0)
 
     def robot_description_callback(self, msg: String) -> None:
         """Replace the robot model (from the next tick without a hop in flight)."""
@@ -366,11 +367,15 @@ class HopPlannerNode(Node):
             stamp_ns, sample.com_position_in_world, sample.zmp_in_world,
             sample.support_polygon_in_world, ground_z, self._trajectories,
             None if self._trajectories is None else id(out.plan)))
-        for rejection in out.rejections:
+        if out.rejections:
+            rejection = out.rejections[-1]
             self._last_rejection = f'{rejection.reason}: {rejection.message}'
             self._last_rejection_ns = stamp_ns
+            more = f' (+{len(out.rejections) - 1} more this tick)' if len(out.rejections) > 1 \
+                else ''
+            # throttled: a flood of bad goals must not turn into a flood of log lines
             self.get_logger().warning(f'goal rejected ({rejection.reason}): '
-                                      f'{rejection.message}')
+                                      f'{rejection.message}{more}', throttle_duration_sec=1.0)
         if out.error:
             if out.error != self._last_error:
                 self.get_logger().warning(f'tick: {out.error}', throttle_duration_sec=1.0)
