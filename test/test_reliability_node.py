@@ -317,12 +317,6 @@ def test_a_stale_com_state_warns_and_plans_from_the_reference(run):
     run.assert_kept_its_rate()
 
 
-@pytest.mark.xfail(strict=True, reason='no outlier gate on com_state: a COM estimate 1 m away '
-                   'from the feet (a jump of 1 m in one tick) is taken as the estimate; the next '
-                   'goal is then planned from it and rejected as infeasible instead of the '
-                   'estimate being rejected (fix: in the controller, reject an estimate whose '
-                   'distance to the reference COM / the previous estimate exceeds a plausible '
-                   'bound, count it in diagnostics and keep planning from the reference)')
 def test_an_implausible_com_jump_is_rejected_and_the_hop_planned_from_the_reference(run):
     run.send(run.com_state, odometry(0.0, 0.0, 0.26, stamp_ns=run.now_ns), 'com_state')
     run.step(2)
@@ -331,8 +325,11 @@ def test_an_implausible_com_jump_is_rejected_and_the_hop_planned_from_the_refere
     run.step(HOP_TICKS)
     run.assert_kept_its_rate()
     run.assert_outputs_safe()
-    assert run.node.controller.rejection_counts['infeasible'] == 0, run.values()
+    values = run.values()
+    assert values['com_estimates_rejected'] == '1' and values['rejected_total'] == '0', values
     assert run.node.controller.hops_completed == 1
+    plan_start = run.node.controller.reference_state  # the hop ended where it was planned to
+    np.testing.assert_allclose(plan_start.com.position_in_world[:2], [0.03, 0.0], atol=3e-3)
 
 
 # ------------------------------------------------------------------ robot_description
@@ -402,24 +399,26 @@ def test_an_unreachable_ik_target_with_the_default_parameters_stays_within_veloc
 
 
 # ------------------------------------------------------------------ inputs in the future
-@pytest.mark.xfail(strict=True, reason='inputs stamped ahead of the node clock (here 5 s, under '
-                   'node.MAX_FUTURE_STAMP_S) wait in HopController._inputs without a bound on '
-                   'their number: 200 goals and 200 COM states pending, not queued, not '
-                   'rejected, not in diagnostics, and _take_inputs scans them all at every '
-                   'tick (fix: count pending goals against goal_queue_size and reject the '
-                   'overflow as queue_full at once, keep only the newest pending COM estimate, '
-                   'report the pending count in diagnostics)')
 def test_inputs_stamped_ahead_are_bounded_and_counted(run):
+    """Goals stamped 5 s ahead count against the queue; pending COM estimates are bounded."""
+    from bcr_hop_planner.controller import MAX_PENDING_ESTIMATES
     ahead_ns = run.now_ns + 5 * 1_000_000_000
     for _ in range(200):
         run.send(run.goal, goal_msg(0.03, stamp_ns=ahead_ns), 'hop_goal')
-        run.send(run.com_state, odometry(stamp_ns=ahead_ns), 'com_state')
+    for k in range(200):
+        run.com_state.publish(odometry(stamp_ns=ahead_ns + k * DT_NS))
+    deadline = time.monotonic() + 3.0
+    while run.node.received_counts['com_state'] < 200 and time.monotonic() < deadline:
+        run.executor.spin_once(timeout_sec=0.01)  # best effort: a few may be lost
     run.step(12)
     values = run.values()
-    accounted = int(values['hop_index']) + int(values['queue_length']) + int(
-        values['rejected_total'])
-    assert accounted == 200, values
-    assert len(run.node.controller._inputs) <= run.node.controller.settings.goal_queue_size + 1
+    assert accounted_goals(values) == 200, values
+    assert int(values['pending_goals']) <= run.node.controller.settings.goal_queue_size
+    assert int(values['rejected_queue_full']) == 200 - int(values['pending_goals'])
+    pending = [item for item in run.node.controller._inputs if item.kind == 'com']
+    assert len(pending) <= MAX_PENDING_ESTIMATES
+    assert int(values['com_estimates_rejected']) >= run.node.received_counts['com_state'] - len(
+        pending)
 
 
 # ------------------------------------------------------------------ /clock extremes
@@ -697,20 +696,23 @@ def goal_flood(probe: Probe, process: subprocess.Popen) -> tuple[dict, dict, flo
 
 
 @pytest.mark.ros
-def test_a_goal_flood_keeps_the_queue_bounded_and_counts_every_rejection_it_sees():
+def test_ten_thousand_goals_in_one_second_are_bounded_counted_and_all_accounted_for():
     """10,000 goals in 1 s: the queue stays bounded, the overflow is rejected as queue_full
-    (policy: reject the newest) and counted; what reaches the controller is accounted for."""
+    (policy: reject the newest) and counted, and every goal sent is accounted for: received =
+    started + queued + pending + rejected (none silently dropped)."""
     process = start_node('goal_queue_size:=16')
     probe = Probe(goal_depth=FLOOD_GOALS)
     try:
-        before, values, _ = goal_flood(probe, process)
+        _, values, _ = goal_flood(probe, process)
+        probe.spin_until(lambda: accounted_goals(probe.diagnostics[-1]) >= FLOOD_GOALS,
+                         'every goal accounted for', process, timeout_s=40.0)
+        values = probe.diagnostics[-1]
+        print(f'goal flood: {values}')
+        assert accounted_goals(values) == FLOOD_GOALS, values
         assert int(values['queue_length']) <= 16
-        assert int(values['rejected_queue_full']) > 0, values
+        assert int(values['rejected_queue_full']) >= FLOOD_GOALS - 16 - int(values['hop_index'])
         assert 'queue_full' in values['last_rejection'] and 'newest dropped' in values[
             'last_rejection']
-        assert accounted_goals(values) <= FLOOD_GOALS
-        ticks, _, _ = tick_stats(before, values)
-        assert ticks > 0  # still publishing (the rate itself: the xfail test below)
     finally:
         probe.close()
         output = stop_node(process)
@@ -718,25 +720,20 @@ def test_a_goal_flood_keeps_the_queue_bounded_and_counts_every_rejection_it_sees
 
 
 @pytest.mark.ros
-@pytest.mark.xfail(strict=True, reason='hop_goal floods are dropped silently: the subscription '
-                   'is RELIABLE + KEEP_LAST with depth max(10, goal_queue_size) = 16, so most of '
-                   '10,000 goals sent in 1 s by a reliable publisher are overwritten in the DDS '
-                   'reader history before the executor takes them: they never reach the '
-                   'controller, are neither rejected nor counted (received != accepted + '
-                   'rejected). Fix: KEEP_ALL (or a depth >= the burst) on hop_goal/hop_goals so '
-                   'that reliable flow control throttles the sender, or count lost samples as '
-                   'rejections. Also the rate: during the flood ticks take up to 190 ms '
-                   '(hundreds skipped): every rejection is logged (unthrottled warning) and '
-                   'handled in the tick')
-def test_ten_thousand_goals_in_one_second_are_all_accounted_for_and_the_rate_kept():
+@pytest.mark.xfail(strict=True, reason='a goal flood stalls the control loop: while 10,000 goals '
+                   'sent in 1 s are taken in (~10 s), thousands of ticks are skipped and '
+                   '/diagnostics stops for seconds (each goal is a Python callback in the '
+                   'executor thread holding the GIL, and every queue_full rejection is logged '
+                   'as an unthrottled warning). Fix: throttle the rejection log (count + '
+                   'last reason, like diagnostics), take goals in batches in the control '
+                   'thread, or cap the per-tick intake')
+def test_ten_thousand_goals_in_one_second_keep_the_ticks_on_time():
     process = start_node('goal_queue_size:=16')
     probe = Probe(goal_depth=FLOOD_GOALS)
     try:
         before, values, _ = goal_flood(probe, process)
         ticks, late, skipped = tick_stats(before, values)
-        print(f'goal flood: accounted {accounted_goals(values)} of {FLOOD_GOALS}; ticks '
-              f'{ticks}, late {late}, skipped {skipped}; {values}')
-        assert accounted_goals(values) == FLOOD_GOALS, values
+        print(f'goal flood: ticks {ticks}, late {late}, skipped {skipped}')
         assert skipped == 0 and late <= 0.01 * ticks, (ticks, late, skipped)
     finally:
         probe.close()
