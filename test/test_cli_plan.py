@@ -51,3 +51,33 @@ def test_goal_overrides_and_an_unreachable_goal(capsys):
     report = json.loads(capsys.readouterr().out)
     assert 'error' in report['default']
     assert report['default']['condition'] in ('end_tolerance', 'end_velocity_tolerance')
+
+
+WHOLEBODY_KEYS = ('zmp_error_max', 'zmp_outside_support_s', 'flight_angular_momentum_max',
+                  'com_tracking_error_max', 'stance_foot_drift_max', 'ik_tick_ms_median',
+                  'ik_tick_ms_p99')
+
+
+def test_wholebody_json_adds_the_inverse_dynamics_check_and_writes_its_figure(tmp_path, capsys):
+    figure = tmp_path / 'fig6_de.png'
+    assert main(['plan', '--example', 'paper', '--json', '--wholebody',
+                 '--wholebody-figure', str(figure)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report) == {'paper', 'default', 'wholebody'}
+    wholebody = report['wholebody']
+    for key in WHOLEBODY_KEYS:
+        assert isinstance(wholebody[key], float) and math.isfinite(wholebody[key]), key
+    assert wholebody['mode'] == 'default'
+    assert wholebody['com_tracking_error_max'] < 1e-3  # issue 3: COM within 1 mm
+    assert wholebody['stance_foot_drift_max'] < 1e-4  # supporting feet within 0.1 mm
+    assert wholebody['zmp_outside_support_s'] == 0.0
+    assert figure.stat().st_size > 10_000
+
+
+def test_wholebody_table_is_printed_after_the_plan_table(tmp_path, capsys):
+    figure = tmp_path / 'fig.png'
+    assert main(['plan', '--wholebody', '--wholebody-figure', str(figure)]) == 0
+    out = capsys.readouterr().out
+    assert out.index('end_error_corrected') < out.index('whole-body check')
+    for key in WHOLEBODY_KEYS:
+        assert key in out

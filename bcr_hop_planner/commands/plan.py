@@ -44,6 +44,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='print one JSON object {mode: {key: value}} (SI units)')
     parser.add_argument('--figure', metavar='PATH', default=None,
                         help='write a Fig. 6 (A)-(C)-style PNG of both modes')
+    parser.add_argument('--wholebody', action='store_true',
+                        help='also run the weighted IK on the shipped robot at every tick of '
+                             'the default-mode plan and check it by whole-body inverse dynamics '
+                             '(JSON: under a "wholebody" key)')
+    parser.add_argument('--wholebody-figure', metavar='PATH', default='fig6_de.png',
+                        help='with --wholebody: where to write the Fig. 6 (D)-(E)-style PNG '
+                             '(default: %(default)s)')
+    parser.add_argument('--dt', type=float, default=0.002,
+                        help='with --wholebody: IK tick period [s] (default: %(default)s)')
     parser.add_argument('--goal-x', type=float, default=None,
                         help='landing midpoint x [m] (default: the example, 0.05)')
     parser.add_argument('--goal-y', type=float, default=None,
@@ -173,12 +182,50 @@ def run(args: argparse.Namespace) -> int:
     """Plan, print; 0 if every mode could be planned, 1 otherwise."""
     plans: dict = {}
     report = plan_example_report(args.goal_x, args.goal_y, args.goal_yaw, plans=plans)
+    wholebody = None
+    if args.wholebody:
+        wholebody = wholebody_report(plans, args.dt, args.wholebody_figure)
+        report['wholebody'] = wholebody
     if args.json:
         print(json.dumps(report, indent=2, sort_keys=False))
     else:
-        print(format_table(report))
+        print(format_table({m: e for m, e in report.items() if m in MODES}))
+        if wholebody is not None:
+            from bcr_hop_planner.wholebody import summaries_table
+
+            print(f'\nwhole-body check of the {wholebody["mode"]} plan on the shipped robot '
+                  f'(IK every {args.dt * 1e3:g} ms, inverse dynamics):')
+            print(summaries_table({k: v for k, v in wholebody.items() if k != 'mode'}))
+            print(f'figure written to {args.wholebody_figure}')
     if args.figure:
         write_figure(plans, args.figure)
         if not args.json:
             print(f'figure written to {args.figure}')
-    return 0 if all('error' not in entry for entry in report.values()) else 1
+    return 0 if all('error' not in report[mode] for mode in MODES) else 1
+
+
+def wholebody_report(plans: dict, dt: float, figure_path: Optional[str]) -> dict:
+    """Track the default-mode plan with the IK and check it by whole-body inverse dynamics.
+
+    Args:
+        plans: {mode: HopPlan} from :func:`plan_example_report`.
+        dt: IK tick period [s].
+        figure_path: Where to write the Fig. 6 (D)-(E)-style PNG, or None.
+
+    Returns:
+        :func:`bcr_hop_planner.wholebody.wholebody_summary` of the plan, plus ``mode``.
+
+    Raises:
+        InfeasibleGoal: The default mode could not be planned, so there is nothing to track.
+    """
+    from bcr_hop_planner.exceptions import InfeasibleGoal
+    from bcr_hop_planner.wholebody import track_plan, wholebody_summary, write_wholebody_figure
+
+    mode = 'default'
+    if mode not in plans:
+        raise InfeasibleGoal(f'--wholebody needs the {mode} plan, which is infeasible')
+    trace = track_plan(plans[mode], dt=dt)
+    summary = {'mode': mode, **wholebody_summary(trace)}
+    if figure_path:
+        write_wholebody_figure(trace, figure_path)
+    return summary
