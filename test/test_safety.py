@@ -200,7 +200,24 @@ def test_the_limiter_makes_the_controller_output_of_the_demo_hops_safe():
     assert check.ok, check.summary()
 
 
-@pytest.mark.xfail(strict=True, reason='controller publishes the IK output unlimited: the '
+def test_the_controller_with_limit_output_publishes_the_demo_hops_within_every_limit():
+    controller = HopController(ROBOT, settings=ControllerSettings(control_rate_hz=1 / DT,
+                                                                  limit_output=True))
+    controller.push_goals([HopGoal(np.array([0.04, 0.0])),
+                           HopGoal(np.array([0.04, 0.03]), yaw=0.3)])
+    outputs = [controller.step(k * DT) for k in range(650)]
+    assert controller.hops_completed == 2
+    check = check_joint_states(ROBOT, [o.t for o in outputs], ROBOT.joint_names,
+                               [o.joint_positions for o in outputs],
+                               [o.joint_velocities for o in outputs])
+    assert check.ok, check.summary()
+    assert check.max_velocity_ratio > 0.99  # the limiter was needed (the IK asks for 8x)
+    final = outputs[-1].sample.com_position_in_world
+    np.testing.assert_allclose(final[:2], [0.04, 0.03], atol=2e-3)  # and the hop still lands
+
+
+@pytest.mark.xfail(strict=True, reason='with limit_output=False (the default) the controller '
+                   'publishes the IK output unlimited: the '
                    'turning hop asks the shoulders for up to 8x their URDF velocity limit '
                    '(fix: OutputLimiter in HopController._track)')
 def test_the_controller_output_of_the_demo_hops_respects_the_velocity_limits():
