@@ -118,8 +118,25 @@ class HopPlannerNode(Node):
         goal_qos = QoSProfile(depth=max(10, config.settings.goal_queue_size),
                               reliability=ReliabilityPolicy.RELIABLE,
                               history=HistoryPolicy.KEEP_ALL)
-        self.create_subscription(Odometry, 'com_state', self.com_state_callback,
-                                 qos_profile_sensor_data)
+        self._com_reader: Optional[Node] = None
+        self._com_subscription: Any = None
+        if self.use_sim_time:  # lockstep drivers wait for received_counts: a callback
+            self.create_subscription(Odometry, 'com_state', self.com_state_callback,
+                                     qos_profile_sensor_data)
+        else:
+            # Polled by the control thread at each tick (newest sample only, depth 1) instead of
+            # a callback per message: an estimator at several kHz would otherwise keep the
+            # executor thread, and the GIL the ticks need, busy. A reader node of its own keeps
+            # the subscription out of the executor's wait set; the topic is resolved by this
+            # node, so remappings apply.
+            self._com_reader = rclpy.create_node(
+                f'{self.get_name()}_com_reader', context=self.context,
+                use_global_arguments=False, enable_rosout=False,
+                start_parameter_services=False)
+            self._com_subscription = self._com_reader.create_subscription(
+                Odometry, self.resolve_topic_name('com_state'), _ignore,
+                QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.BEST_EFFORT))
         self.create_subscription(PoseStamped, 'hop_goal', self.hop_goal_callback, goal_qos)
         self.create_subscription(PoseArray, 'hop_goals', self.hop_goals_callback, goal_qos)
         self.create_subscription(
@@ -186,15 +203,31 @@ class HopPlannerNode(Node):
 
     def com_state_callback(self, msg: Odometry) -> None:
         """Take in a COM estimate (applied at the first tick at or after its stamp)."""
+        with self._lock:
+            self._take_com_state(msg)
+        self.received_counts['com_state'] += 1
+
+    def _take_com_state(self, msg: Odometry) -> None:
         try:
             com, stamp_ns = ros_messages.com_state_from_odometry(msg, self._frame)
         except BcrError as exn:
             self.get_logger().warning(f'com_state ignored: {exn}', throttle_duration_sec=1.0)
             self._last_error = f'com_state ignored: {exn}'
         else:
-            with self._lock:
-                self.controller.push_com_estimate(com, self._input_time(stamp_ns))
-        self.received_counts['com_state'] += 1
+            self.controller.push_com_estimate(com, self._input_time(stamp_ns))
+
+    def _poll_com_state(self) -> None:
+        """Wall clock: take the newest com_state sample, if any (call with the lock held)."""
+        latest = None
+        with self._com_subscription.handle:
+            while True:
+                taken = self._com_subscription.handle.take_message(Odometry, False)
+                if taken is None:
+                    break
+                latest = taken[0]
+                self.received_counts['com_state'] += 1
+        if latest is not None:
+            self._take_com_state(latest)
 
     def hop_goal_callback(self, msg: PoseStamped) -> None:
         """Queue one goal."""
@@ -318,6 +351,8 @@ class HopPlannerNode(Node):
         began = time.perf_counter()
         stamp_ns = self.tick_stamp_ns(k)
         with self._lock:
+            if self._com_subscription is not None:
+                self._poll_com_state()
             out = self.controller.step(self._controller_time(stamp_ns))
         self._publish(out, stamp_ns)
         self.ticks += 1
@@ -454,7 +489,13 @@ class HopPlannerNode(Node):
             self.write_timing_log()
         except OSError as exn:
             self.get_logger().error(f'cannot write timing_log_path: {exn}')
+        if self._com_reader is not None:
+            self._com_reader.destroy_node()
         super().destroy_node()
+
+
+def _ignore(msg: Any) -> None:
+    """Callback of the polled com_state subscription (never called: not in an executor)."""
 
 
 class _TimingWindow:
