@@ -741,20 +741,21 @@ def test_ten_thousand_goals_in_one_second_keep_the_ticks_on_time():
 
 
 COM_FLOOD_HZ = 10_000
-COM_FLOOD_S = 2.0
+COM_FLOOD_S = 1.0
+COM_FLOOD_ROUNDS = 4
 
 
 @pytest.mark.ros
-@pytest.mark.xfail(strict=True, reason='com_state at 10 kHz makes most ticks late (measured: '
-                   '66 % of 1650 ticks at 500 Hz, vs 4 % with the same sender on an unsubscribed '
-                   'topic): every message runs a Python callback (deserialize, validate, '
-                   'ComState, lock) in the executor thread, which holds the GIL the control '
-                   'thread needs. Fix: take only the newest com_state per tick (e.g. a raw '
-                   'subscription whose callback just stores the bytes, converted in the tick), '
-                   'or KEEP_LAST 1 polled by the control thread')
+@pytest.mark.xfail(strict=True, reason='com_state at 10 kHz adds late ticks: ~8 % of the ticks '
+                   'at 500 Hz while hopping (measured against the same sender on an '
+                   'unsubscribed topic; before d1de27c 60 %): each sample still costs the node '
+                   'Python time under the GIL the control thread needs. Fix: take only the '
+                   'newest sample per tick without deserializing the others (raw take), or '
+                   'shed the excess in DDS (KEEP_LAST 1, and no per-sample work)')
 def test_com_states_at_10_khz_keep_99_percent_of_the_ticks_on_time():
-    """Same sender, same hops: first on an unsubscribed topic (the machine's baseline), then
-    on com_state. The flood may not add more than 1 % of late ticks."""
+    """Same sender, same hops, alternating 1 s on an unsubscribed topic (the machine's
+    baseline: other load on these 2 cores) and 1 s on com_state, 4 times. The flood may not
+    add more than 1 % of late (or skipped) ticks."""
     process = start_node('com_state_timeout_s:=0.2')
     probe = Probe()
     control = probe.node.create_publisher(Odometry, 'com_state_unsubscribed', 10)
@@ -762,23 +763,25 @@ def test_com_states_at_10_khz_keep_99_percent_of_the_ticks_on_time():
         probe.spin_until(lambda: probe.diagnostics and probe.com_state.get_subscription_count()
                          and probe.goals.get_subscription_count(), 'the node', process)
         probe.goals.publish(PoseArray(header=rm.header(0, 'world'), poses=rm.goal_poses(
-            [(0.02 * (k % 3), 0.0, 0.0) for k in range(10)])))  # hopping through the flood
+            [(0.02 * (k % 3), 0.0, 0.0) for k in range(16)])))  # hopping through the flood
         probe.spin_for(0.3)
         raw = serialize_message(odometry(0.0, 0.0, 0.26))
-        stats = {}
-        for name, publisher in (('baseline', control), ('com_state', probe.com_state)):
-            before = dict(probe.diagnostics[-1])
-            sent, elapsed = flood(publisher, raw, 10 ** 9, COM_FLOOD_HZ, COM_FLOOD_S)
-            assert sent / elapsed >= 0.95 * COM_FLOOD_HZ, sent / elapsed
-            probe.spin_for(0.25)
-            stats[name] = tick_stats(before, dict(probe.diagnostics[-1]))
+        stats = {'baseline': np.zeros(3, dtype=int), 'com_state': np.zeros(3, dtype=int)}
+        for _ in range(COM_FLOOD_ROUNDS):
+            for name, publisher in (('baseline', control), ('com_state', probe.com_state)):
+                probe.spin_for(0.12)  # a fresh diagnostics message (10 Hz)
+                before = dict(probe.diagnostics[-1])
+                sent, elapsed = flood(publisher, raw, 10 ** 9, COM_FLOOD_HZ, COM_FLOOD_S)
+                assert sent / elapsed >= 0.9 * COM_FLOOD_HZ, sent / elapsed
+                probe.spin_for(0.12)
+                stats[name] += tick_stats(before, dict(probe.diagnostics[-1]))
         after = probe.diagnostics[-1]
-        print(f'com flood at {COM_FLOOD_HZ} Hz for {COM_FLOOD_S} s: (ticks, late, skipped) '
-              f'{stats}; hops {after["hops_completed"]}')
-        (ticks0, late0, _), (ticks, late, skipped) = stats['baseline'], stats['com_state']
+        print(f'com flood at {COM_FLOOD_HZ} Hz, {COM_FLOOD_ROUNDS} x {COM_FLOOD_S} s: (ticks, '
+              f'late, skipped) {stats}; hops {after["hops_completed"]}')
+        (ticks0, late0, skipped0), (ticks, late, skipped) = stats['baseline'], stats['com_state']
         assert int(after['hops_completed']) > 0 and after['com_estimate'] == 'fresh'
-        assert skipped == 0, stats
-        assert late - late0 * ticks / max(ticks0, 1) <= 0.01 * ticks, stats
+        added = (late + skipped) - (late0 + skipped0) * ticks / max(ticks0, 1)
+        assert added <= 0.01 * ticks, stats
     finally:
         probe.close()
         stop_node(process)
