@@ -222,6 +222,27 @@ def test_non_finite_goals_are_rejected_counted_and_the_node_goes_on(run):
     run.assert_outputs_safe()
 
 
+@pytest.mark.xfail(strict=True, reason='ros_messages.yaw_from_quaternion normalizes with '
+                   'np.linalg.norm, which overflows for huge finite components (RuntimeWarning): '
+                   'the quaternion becomes zeros/inf and (1e308, 1e308, 0, 0), a pose upside '
+                   'down, is accepted as a flat landing with yaw 0, (0, 0, 1e308, 1e308) (yaw '
+                   'pi/2) as yaw 0 (fix: divide by max(abs(q)) before the norm, or reject '
+                   'components beyond e.g. 1e6)')
+@pytest.mark.parametrize('quaternion, yaw', [((1e308, 1e308, 0.0, 0.0), None),
+                                             ((0.0, 0.0, 1e308, 1e308), math.pi / 2),
+                                             ((0.0, 0.0, 1e200, 1e200), math.pi / 2)])
+def test_huge_quaternion_components_give_the_right_yaw_or_a_rejection(quaternion, yaw):
+    import warnings
+    from bcr_hop_planner.exceptions import ConfigError
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        try:
+            got = rm.yaw_from_quaternion(*quaternion)
+        except ConfigError:
+            return  # refusing a huge quaternion is fine too
+    assert yaw is not None and got == pytest.approx(yaw)
+
+
 @pytest.mark.parametrize('frame', ['map', '', 'odom', 'world2', 'World', '\u00e9\u4e16'])
 def test_goals_in_an_unknown_frame_are_rejected_naming_the_frame(run, frame):
     run.send(run.goal, goal_msg(0.03, frame=frame), 'hop_goal')
