@@ -419,6 +419,33 @@ def test_an_unreachable_ik_target_with_the_default_parameters_stays_within_veloc
     run.assert_outputs_safe(velocity=True)
 
 
+# ------------------------------------------------------------------ cancel service
+def test_cancel_called_again_and_again_idle_or_hopping_keeps_the_node_consistent(run):
+    from std_srvs.srv import Trigger
+    client = run.driver.create_client(Trigger, '/planner_node/cancel')
+    run.spin_until(client.service_is_ready)
+
+    def cancel() -> str:
+        future = client.call_async(Trigger.Request())
+        run.spin_until(future.done)
+        assert future.result().success
+        return future.result().message
+
+    for _ in range(5):
+        assert 'dropped 0' in cancel()  # idle: nothing to drop
+    poses = rm.goal_poses([(0.03, 0.0, 0.0), (0.0, 0.0, 0.0), (0.03, 0.0, 0.0)])
+    run.send(run.goals, PoseArray(header=rm.header(0, 'world'), poses=poses), 'hop_goals')
+    run.step(3)
+    messages = [cancel() for _ in range(20)]
+    assert 'dropped 2' in messages[0] and all('dropped 0' in m for m in messages[1:])
+    run.step(HOP_TICKS)
+    values = run.values()
+    assert values['hops_completed'] == '1' and values['cancelled_goals'] == '2', values
+    assert accounted_goals(values) == 3
+    run.assert_kept_its_rate()
+    run.assert_outputs_safe(velocity=False)
+
+
 # ------------------------------------------------------------------ inputs in the future
 def test_inputs_stamped_ahead_are_bounded_and_counted(run):
     """Goals stamped 5 s ahead count against the queue; pending COM estimates are bounded."""
