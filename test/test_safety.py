@@ -252,3 +252,27 @@ def test_the_golden_demo_bag_respects_the_velocity_limits():
     check = check_joint_states(ROBOT, stamps, [list(m.name) for m in messages],
                                [m.position for m in messages], [m.velocity for m in messages])
     assert check.ok, check.summary()
+
+
+@pytest.mark.xfail(strict=True, reason='HopController._adopt_pending_model builds the '
+                   'OutputLimiter after it has assigned the new robot: a robot_description '
+                   'with a zero velocity limit (UnsafeOutputError) and another joint count is '
+                   'adopted with the old limiter, and every later tick faults ("q_prev must be '
+                   '27 finite numbers") for ever (fix: build the limiter inside the try, '
+                   'before assigning, and refuse the model: "new robot model not adopted")')
+def test_a_robot_the_limiter_refuses_is_not_adopted_and_the_controller_goes_on():
+    import re
+    from bcr_hop_planner.robot_model import default_urdf_path, load_robot
+    with open(default_urdf_path(), encoding='utf-8') as stream:
+        text = stream.read()
+    text = text.replace('<joint name="l_elbow" type="revolute">',
+                        '<joint name="l_elbow" type="fixed">')
+    other = load_robot(urdf_xml=re.sub(r'velocity="[0-9.]+"', 'velocity="0"', text, count=1))
+    assert other.nq == ROBOT.nq - 1 and other.joint_velocity_limit[0] == 0.0
+    controller = HopController(ROBOT, settings=ControllerSettings(control_rate_hz=100.0,
+                                                                  limit_output=True))
+    controller.step(0.0)
+    controller.set_robot(other)
+    outputs = [controller.step(k / 100) for k in range(1, 6)]
+    assert controller.robot is ROBOT
+    assert [o.mode for o in outputs[1:]] == ['idle'] * 4, [o.error for o in outputs]
