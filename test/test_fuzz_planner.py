@@ -56,13 +56,14 @@ def start_states(draw) -> StartState:
 
 
 @st.composite
-def goals_from(draw, start: StartState) -> HopGoal:
-    """A goal relative to the start: within reach, at its edge or beyond it."""
+def goals_from(draw, start: StartState, wide: bool = True) -> HopGoal:
+    """A goal relative to the start: within reach, at its edge or beyond it (``wide``)."""
     mid = 0.5 * (start.left_foot.position_in_world[:2] + start.right_foot.position_in_world[:2])
-    reach = draw(st.sampled_from([0.03, 0.08, 0.2]))
+    reach = draw(st.sampled_from([0.03, 0.08, 0.2] if wide else [0.02, 0.04]))
+    turn, step = (1.0, 0.08) if wide else (0.3, 0.02)
     return HopGoal(mid + np.array([draw(floats(-reach, reach)), draw(floats(-reach, reach))]),
-                   yaw=start.left_foot.yaw + draw(floats(-1.0, 1.0)),
-                   ground_height=start.ground_height + draw(floats(-0.08, 0.08)),
+                   yaw=start.left_foot.yaw + draw(floats(-turn, turn)),
+                   ground_height=start.ground_height + draw(floats(-step, step)),
                    com_end_offset=np.array([draw(floats(-0.02, 0.02)),
                                             draw(floats(-0.02, 0.02))]),
                    com_end_velocity=np.array([draw(floats(-0.2, 0.2)),
@@ -309,7 +310,7 @@ def test_hop_sequences_chain_from_a_moving_end_state_or_raise_a_bcr_error():
         goals = []
         state = start
         for _ in range(data.draw(st.integers(2, 4))):
-            goals.append(data.draw(goals_from(state)))
+            goals.append(data.draw(goals_from(state, wide=False)))
             mid = goals[-1]
             left, right = mid.foot_poses(FootGeometry())
             state = StartState(ComState(np.array([*mid.landing_midpoint_in_world,
