@@ -737,7 +737,7 @@ def goal_flood(probe: Probe, process: subprocess.Popen) -> tuple[dict, dict, flo
     probe.spin_for(0.3)
     before = dict(probe.diagnostics[-1])
     sent, elapsed = flood(probe.goal, serialize_message(goal_msg(0.0)), FLOOD_GOALS,
-                          FLOOD_GOALS / 0.8)
+                          FLOOD_GOALS / 0.7)
     assert sent == FLOOD_GOALS and elapsed < 1.0, (sent, elapsed)
     probe.spin_for(1.5)
     return before, dict(probe.diagnostics[-1]), elapsed
