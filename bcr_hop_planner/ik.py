@@ -259,9 +259,9 @@ class WeightedIk:
                           f'got {q_prev!r}') from exn
         if q.shape[0] != self.robot.nq:
             raise IkError(f'q_prev must have nq={self.robot.nq} entries, got {q.shape[0]}')
-        if not np.all(np.isfinite(q)):
-            raise IkError(f'q_prev must be finite, got q_prev={q.tolist()}')
-        if np.max(np.abs(q)) > MAX_ABS_INPUT:
+        if not np.abs(q).max() <= MAX_ABS_INPUT:  # also False for NaN (no warning)
+            if not np.all(np.isfinite(q)):
+                raise IkError(f'q_prev must be finite, got q_prev={q.tolist()}')
             raise IkError(f'q_prev entries must be within +-{MAX_ABS_INPUT:g}, got '
                           f'q_prev={q.tolist()}')
         norm = math.sqrt(q[3:7] @ q[3:7])
@@ -278,9 +278,10 @@ class WeightedIk:
                    sample.transform_right_sole_to_world)
         scalars = (sample.trunk_yaw, sample.weight_trunk_attitude,
                    sample.weight_angular_momentum)
-        if not (all(np.all(np.isfinite(a)) and np.max(np.abs(a)) <= MAX_ABS_INPUT
-                    for a in targets)
-                and all(math.isfinite(x) and abs(x) <= MAX_ABS_INPUT for x in scalars)):
+        largest = max(np.abs(targets[0]).max(), np.abs(targets[1]).max(),
+                      np.abs(targets[2]).max(), abs(scalars[0]), abs(scalars[1]),
+                      abs(scalars[2]))
+        if not largest <= MAX_ABS_INPUT or any(math.isnan(x) for x in scalars):
             raise IkError(
                 f'sample targets must be finite and within +-{MAX_ABS_INPUT:g}, got '
                 f'com_position_in_world={sample.com_position_in_world.tolist()}, '
@@ -386,9 +387,6 @@ class WeightedIk:
                 raise IkError(f'IK step failed (singular system) at q={q.tolist()}') from exn
             last_step = float(np.abs(step).max())
             q = pin.integrate(model, q, step)
-            # integrate adds the clamped step to the joints; clip the round-off (1 ulp) too,
-            # so that the joints are exactly inside their limits
-            q[joint_q] = np.clip(q[joint_q], self._lower, self._upper)
             iterations += 1
         velocity = displacement / dt
         position_l = math.sqrt(err[3:6] @ err[3:6])
@@ -405,7 +403,14 @@ class WeightedIk:
             'angular_momentum': math.sqrt(err[_MOMENTUM] @ err[_MOMENTUM]) / dt,
         }
         q = np.array(q)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(velocity))):
+        if iterations:
+            # integrate adds the clamped step to the joints: clip its round-off (1 ulp) too,
+            # so that the joints are exactly inside their limits
+            joints = q[joint_q]
+            np.maximum(joints, self._lower, out=joints)
+            np.minimum(joints, self._upper, out=joints)
+            q[joint_q] = joints
+        if not (np.isfinite(q).all() and np.isfinite(velocity).all()):
             raise IkError(f'IK produced a non-finite configuration from q_prev={q_prev.tolist()}')
         q.setflags(write=False)
         velocity.setflags(write=False)
