@@ -794,16 +794,17 @@ COM_FLOOD_ROUNDS = 4
 
 
 @pytest.mark.ros
-@pytest.mark.xfail(strict=True, reason='com_state at 10 kHz adds late ticks: ~8 % of the ticks '
-                   'at 500 Hz while hopping (measured against the same sender on an '
-                   'unsubscribed topic; before d1de27c 60 %): each sample still costs the node '
-                   'Python time under the GIL the control thread needs. Fix: take only the '
-                   'newest sample per tick without deserializing the others (raw take), or '
-                   'shed the excess in DDS (KEEP_LAST 1, and no per-sample work)')
+@pytest.mark.xfail(strict=True, reason='com_state at 10 kHz makes ticks late: at 500 Hz while '
+                   'hopping, 2.8 % late with the flood vs 1.0 % with the same sender on an '
+                   'unsubscribed topic (quiet machine; 11 % vs 2 % under load; 60 % before '
+                   'd1de27c): each sample still costs the node Python time under the GIL the '
+                   'control thread needs. Fix: take only the newest sample per tick without '
+                   'deserializing the others (raw take), or shed the excess in DDS (KEEP_LAST 1, '
+                   'no per-sample work)')
 def test_com_states_at_10_khz_keep_99_percent_of_the_ticks_on_time():
     """Same sender, same hops, alternating 1 s on an unsubscribed topic (the machine's
-    baseline: other load on these 2 cores) and 1 s on com_state, 4 times. The flood may not
-    add more than 1 % of late (or skipped) ticks."""
+    baseline: other load on these 2 cores) and 1 s on com_state, 4 times. During the flood
+    >= 99 % of the ticks are on time (the requirement), and the flood itself adds <= 1 %."""
     process = start_node('com_state_timeout_s:=0.2')
     probe = Probe()
     control = probe.node.create_publisher(Odometry, 'com_state_unsubscribed', 10)
@@ -829,7 +830,7 @@ def test_com_states_at_10_khz_keep_99_percent_of_the_ticks_on_time():
         (ticks0, late0, skipped0), (ticks, late, skipped) = stats['baseline'], stats['com_state']
         assert int(after['hops_completed']) > 0 and after['com_estimate'] == 'fresh'
         added = (late + skipped) - (late0 + skipped0) * ticks / max(ticks0, 1)
-        assert added <= 0.01 * ticks, stats
+        assert late + skipped <= 0.01 * ticks and added <= 0.01 * ticks, stats
     finally:
         probe.close()
         stop_node(process)
