@@ -678,6 +678,7 @@ class Probe:
         self.node = rclpy.create_node('reliability_probe', context=self.context)
         self.diagnostics: list[dict[str, str]] = []
         self.joint_states = 0
+        self.recorded: list[JointState] = []
         self.node.create_subscription(
             DiagnosticArray, '/diagnostics',
             lambda msg: self.diagnostics.append({kv.key: kv.value
@@ -692,8 +693,17 @@ class Probe:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
-    def _count(self, _msg) -> None:
+    def _count(self, msg: JointState) -> None:
         self.joint_states += 1
+        self.recorded.append(msg)  # converted in output_check (keep the callback cheap)
+
+    def output_check(self):
+        """check_joint_states over every joint_states message received."""
+        messages = self.recorded
+        return check_joint_states(
+            ROBOT, [rm.ns_from_time(m.header.stamp) * 1e-9 for m in messages],
+            [list(m.name) for m in messages], [m.position for m in messages],
+            [m.velocity for m in messages])
 
     def spin_until(self, condition, what: str, process: subprocess.Popen,
                    timeout_s: float = 30.0) -> None:
@@ -761,6 +771,10 @@ def test_ten_thousand_goals_in_one_second_are_bounded_counted_and_all_accounted_
         assert int(values['rejected_queue_full']) >= FLOOD_GOALS - 16 - int(values['hop_index'])
         assert 'queue_full' in values['last_rejection'] and 'newest dropped' in values[
             'last_rejection']
+        check = probe.output_check()  # through the flood: finite, inside the position limits
+        assert check.samples > 1000
+        assert not [v for v in check.violations if v.kind in ('nan', 'position', 'format')], (
+            check.summary())
     finally:
         probe.close()
         output = stop_node(process)
