@@ -379,18 +379,40 @@ def _custom_data(path: Path) -> dict[str, str]:
     return {str(key): str(value) for key, value in custom.items()}
 
 
+def _ros_yaml_loader():
+    """A SafeLoader that reads unquoted ``1e-06`` as a float, as ROS's params parser does."""
+    import re
+
+    import yaml
+
+    class RosLoader(yaml.SafeLoader):
+        pass
+    RosLoader.add_implicit_resolver(
+        'tag:yaml.org,2002:float',
+        re.compile(r'^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$'),
+        list('-+0123456789'))
+    return RosLoader
+
+
+def ros_yaml_load(text: str) -> Any:
+    """Load YAML like ROS's params parser: unquoted ``1e-06`` is a float."""
+    import yaml
+    return yaml.load(text, Loader=_ros_yaml_loader())
+
+
 def flat_parameters(yaml_text: str) -> dict[str, Any]:
     """Return ``{'hop.T1': 0.2, ...}`` from a ROS 2 params file or a flat/nested YAML mapping.
 
     A params file (``node_name: {ros__parameters: {...}}``) gives its first
     ``ros__parameters`` block; nested mappings are joined with dots, as ROS names them.
+    Unquoted numbers like ``1e-06`` are floats (as for ROS; plain YAML 1.1 reads a string).
 
     Raises:
         BagError: The text is not a YAML mapping.
     """
     import yaml
     try:
-        values = yaml.safe_load(yaml_text) or {}
+        values = ros_yaml_load(yaml_text) or {}
     except yaml.YAMLError as exn:
         raise BagError(f'parameters are not valid YAML: {exn}') from exn
     if not isinstance(values, dict):

@@ -245,12 +245,17 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
         BagError: An item without ``:=``.
     """
     import yaml
+
+    from bcr_hop_planner.bag import ros_yaml_load
     out: dict[str, Any] = {}
     for item in items:
         name, sep, text = item.partition(':=')
         if not sep or not name:
             raise BagError(f'a parameter override must look like name:=value, got {item!r}')
-        out[name.strip()] = yaml.safe_load(text)
+        try:
+            out[name.strip()] = ros_yaml_load(text)
+        except yaml.YAMLError as exn:
+            raise BagError(f'the value of {item!r} is not YAML: {exn}') from exn
     return out
 
 

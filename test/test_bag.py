@@ -266,6 +266,9 @@ def test_flat_parameters_reads_the_shipped_params_file():
     assert values['control_rate_hz'] == 500
     assert values['hop.T'] == 0.5 and values['feet.length'] == 0.1
     assert flat_parameters('a: {b: 1, c: [1.0, 2.0]}') == {'a.b': 1, 'a.c': [1.0, 2.0]}
+    # unquoted exponents are doubles, as for ROS; quoted ones stay strings
+    assert flat_parameters("a: 1e-06\nb: '1e-06'\nc: -2E+3\nd: 1.5e-3") == {
+        'a': 1e-06, 'b': '1e-06', 'c': -2000.0, 'd': 1.5e-3}
     with pytest.raises(BagError, match='mapping'):
         flat_parameters('- 1\n- 2\n')
 

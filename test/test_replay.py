@@ -103,8 +103,9 @@ def test_replay_refuses_a_bag_without_clock_and_bad_overrides(tmp_path):
         replay_bag(no_clock)
     with pytest.raises(BagError, match='name:=value'):
         parse_overrides(['hop.T2=0.3'])
-    assert parse_overrides(['hop.T2:=0.32', 'hop.q:=[1.0, 2.0]', 'world_frame:=map']) == {
-        'hop.T2': 0.32, 'hop.q': [1.0, 2.0], 'world_frame': 'map'}
+    assert parse_overrides(['hop.T2:=0.32', 'hop.q:=[1.0, 2.0]', 'world_frame:=map',
+                            'ik.damping:=1e-5']) == {
+        'hop.T2': 0.32, 'hop.q': [1.0, 2.0], 'world_frame': 'map', 'ik.damping': 1e-5}
 
 
 def test_record_writes_a_standard_bag_with_the_given_parameters(tmp_path):
