@@ -20,17 +20,30 @@ Behaviour:
   stamp; at most ``MAX_PENDING_ESTIMATES`` wait. An estimate farther than
   ``com_state_max_deviation_m`` from the COM reference is implausible: it is ignored and
   counted (``com_estimates_rejected``).
-- **Hop sequencing.** When a hop ends (``t - t_start >= plan.duration``) the next queued goal is
-  planned *at that tick* and starts at once, so consecutive hops do not stop in between.
-- **Replanning.** Each hop is planned from the latest COM estimate, position and velocity
-  whatever they are, with the feet where the previous hop put them. If there is no estimate, or
-  it is older than ``com_state_timeout_s``, the hop is planned from the controller's own
-  reference state (the previous plan's end state) and the tick output says so
-  (``com_estimate_state`` = ``'none'``/``'stale'``, ``planned_from='reference'``).
-- **Parameters** (:meth:`~HopController.set_params`) and a new robot
-  (:meth:`~HopController.set_robot`) apply from the next hop; never to the hop in flight.
-- **Cancel** drops the queue (and the goals not yet taken in); the hop in flight finishes and
-  the robot settles into the standing hold.
+- **Hop sequencing and planning ahead.** With ``plan_ahead_s = 0`` the next queued goal is
+  planned at the tick where the hop in flight ends (``t - t_start >= plan.duration``) and
+  starts at once. With ``plan_ahead_s > 0`` the plan of the next hop is *launched* earlier, at
+  the first tick with ``t - t_start >= plan.duration - plan_ahead_s`` (the *launch tick*),
+  through ``plan_runner`` (the node: a worker thread), and it still starts exactly at the tick
+  where the hop in flight ends; from idle, a goal taken in at tick ``t`` is launched at once
+  and its hop starts at the first tick with ``t' >= t + plan_ahead_s``. The tick where the hop
+  starts waits for the plan if it is not ready yet, so the outputs never depend on how fast
+  the worker was: same inputs, same outputs, whatever ``plan_runner``. A goal whose plan fails
+  is rejected at the tick its hop would have started.
+- **Replanning.** Each hop is planned from the latest COM estimate available at its launch
+  tick, position and velocity whatever they are, with the feet where the previous hop puts
+  them. Launched while a hop is in flight, the estimate is carried forward to the hop
+  boundary along the plan in flight: start = estimate + (reference at the boundary -
+  reference at the launch tick), for the position and the velocity (the estimate's deviation
+  from the reference is assumed to persist over ``plan_ahead_s``). If there is no estimate,
+  or it is older than ``com_state_timeout_s`` at the launch tick, the hop is planned from the
+  controller's own reference state (the previous plan's end state) and the tick output says
+  so (``com_estimate_state`` = ``'none'``/``'stale'``, ``planned_from='reference'``).
+- **Parameters** (:meth:`~HopController.set_params`) apply from the next hop launched (never
+  to the hop in flight, nor to one already launched); a new robot
+  (:meth:`~HopController.set_robot`) from the next tick without a hop in flight.
+- **Cancel** drops the queue (and the goals not yet taken in, and a launched hop that has not
+  started); the hop in flight finishes and the robot settles into the standing hold.
 - **Idle** holds a standing posture over the current feet; the IK runs at every tick.
 - :meth:`~HopController.step` **never raises**: a :class:`~bcr_hop_planner.exceptions.BcrError`
   (or any other exception) is reported in :attr:`TickOutput.error` and the last safe posture is
@@ -43,7 +56,7 @@ from collections import deque
 from dataclasses import dataclass, field
 import math
 import time
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
@@ -76,6 +89,8 @@ class ControllerSettings:
         com_state_max_deviation_m: A COM estimate farther than this from the COM reference of
             the tick that takes it in is implausible and ignored (counted in
             :attr:`HopController.com_estimates_rejected`) [m], > 0.
+        plan_ahead_s: How long before a hop boundary the next hop is planned (see the module
+            docstring; 0 = at the boundary, in the tick) [s], >= 0.
     """
 
     control_rate_hz: float = 500.0
@@ -84,6 +99,7 @@ class ControllerSettings:
     recent_rejections_kept: int = 10
     limit_output: bool = False
     com_state_max_deviation_m: float = 0.15
+    plan_ahead_s: float = 0.0
 
     def __post_init__(self) -> None:
         """Validate; raise ConfigError naming the bad value."""
@@ -101,7 +117,12 @@ class ControllerSettings:
         if (not isinstance(deviation, (int, float)) or not math.isfinite(deviation)
                 or deviation <= 0.0):
             raise ConfigError(f'com_state_max_deviation_m must be > 0 m, got {deviation=}')
+        ahead = self.plan_ahead_s
+        if (isinstance(ahead, bool) or not isinstance(ahead, (int, float))
+                or not math.isfinite(ahead) or ahead < 0.0):
+            raise ConfigError(f'plan_ahead_s must be >= 0 s, got {ahead=}')
         object.__setattr__(self, 'com_state_max_deviation_m', float(deviation))
+        object.__setattr__(self, 'plan_ahead_s', float(ahead))
         if not isinstance(self.limit_output, (bool, np.bool_)):
             raise ConfigError(f'limit_output must be a bool, got {self.limit_output!r}')
         object.__setattr__(self, 'control_rate_hz', float(rate))
@@ -226,6 +247,26 @@ def zmp_margin(zmp_xy: Optional[np.ndarray], polygon_ccw: np.ndarray) -> float:
 
 
 @dataclass
+class _NextHop:
+    """A hop launched (planning) but not started yet."""
+
+    goal: HopGoal
+    source: str
+    start_t: Optional[float]  # None: at the end of the hop in flight
+    result: Any  # has .result() -> (plan or None, exception or None, compute time [s])
+
+
+class _Done:
+    """The synchronous default of ``plan_runner``: runs the job at once."""
+
+    def __init__(self, job: Callable[[], Any]) -> None:
+        self._value = job()
+
+    def result(self) -> Any:
+        return self._value
+
+
+@dataclass
 class _Pending:
     stamp_s: Optional[float]
     seq: int
@@ -243,6 +284,10 @@ class HopController:
         settings: Rate, COM timeout, queue size.
         start: Initial standing state (feet and COM); ``standing_start(feet)`` by default.
         ik_weights: ``IkWeights`` for the IK (its defaults if None).
+        plan_runner: ``runner(job) -> future`` runs a hop plan (a no-argument callable) and
+            returns an object whose ``result()`` waits for and returns its value, e.g.
+            ``concurrent.futures.ThreadPoolExecutor(1).submit``; None runs it at once in the
+            tick. The outputs do not depend on it (see the module docstring).
 
     Raises:
         ConfigError: A bad argument (named in the message).
@@ -252,7 +297,8 @@ class HopController:
     def __init__(self, robot: Any, params: HopParams = HopParams(),
                  feet: FootGeometry = FootGeometry(),
                  settings: ControllerSettings = ControllerSettings(),
-                 start: Optional[StartState] = None, ik_weights: Any = None) -> None:
+                 start: Optional[StartState] = None, ik_weights: Any = None,
+                 plan_runner: Optional[Callable[[Callable[[], Any]], Any]] = None) -> None:
         from bcr_hop_planner import ik as ik_module
         if not isinstance(params, HopParams):
             raise ConfigError(f'params must be a HopParams, got {type(params).__name__}')
@@ -261,6 +307,8 @@ class HopController:
         if not isinstance(settings, ControllerSettings):
             raise ConfigError(
                 f'settings must be a ControllerSettings, got {type(settings).__name__}')
+        if plan_runner is not None and not callable(plan_runner):
+            raise ConfigError(f'plan_runner must be callable, got {plan_runner!r}')
         if start is None:
             start = standing_start(feet)
         if not isinstance(start, StartState):
@@ -307,6 +355,8 @@ class HopController:
         self._last_plan_t = float('nan')
         self._plan_compute_s = float('nan')
         self._last_safe_sample: Optional[PlanSample] = None
+        self._plan_runner = _Done if plan_runner is None else plan_runner
+        self._next: Optional[_NextHop] = None
 
     # ------------------------------------------------------------------ inputs
     def push_goal(self, goal: HopGoal, stamp_s: Optional[float] = None) -> None:
@@ -324,7 +374,7 @@ class HopController:
             if not isinstance(goal, HopGoal):
                 self._push_rejections.append(self.reject(
                     t, 'invalid', f'goal must be a HopGoal, got {type(goal).__name__}'))
-            elif len(self._queue) + self._pending_goals + len(accepted) >= \
+            elif self.queue_length + self._pending_goals + len(accepted) >= \
                     self.settings.goal_queue_size:
                 self._push_rejections.append(self._queue_full(t, goal))
             else:
@@ -385,8 +435,9 @@ class HopController:
 
         The hop in flight finishes, then the controller settles into the standing hold.
         """
-        dropped = len(self._queue) + self._pending_goals
+        dropped = self.queue_length + self._pending_goals
         self._queue.clear()
+        self._next = None  # launched, not started: dropped (its plan is ignored)
         self._inputs = [item for item in self._inputs if item.kind == 'com']
         self._pending_goals = 0
         self.cancelled_goals += dropped
@@ -395,13 +446,15 @@ class HopController:
     # ------------------------------------------------------------------ state
     @property
     def queue_length(self) -> int:
-        """Goals waiting (not counting the hop in flight nor inputs not yet taken in)."""
-        return len(self._queue)
+        """Goals waiting, a launched hop included (not the hop in flight nor inputs not yet
+        taken in)."""
+        return len(self._queue) + (self._next is not None)
 
     @property
     def busy(self) -> bool:
         """True while a hop is in flight or goals are queued."""
-        return self._plan is not None or bool(self._queue) or self._pending_goals > 0
+        return (self._plan is not None or bool(self._queue) or self._next is not None
+                or self._pending_goals > 0)
 
     @property
     def pending_goals(self) -> int:
@@ -460,7 +513,16 @@ class HopController:
                 self._finish_hop(t)
             if self._plan is None:
                 self._adopt_pending_model(errors)
-                new_plan = self._start_next_hop(t, rejections, errors)
+                if self._next is not None and (self._next.start_t is None or
+                                               t >= self._next.start_t - TIME_EPSILON_S):
+                    new_plan = self._start_next_hop(t, rejections, errors)
+            if self._next is None:
+                self._launch_next_hop(t, errors)
+                if (self._plan is None and self._next is not None
+                        and self._next.start_t <= t + TIME_EPSILON_S):  # plan_ahead_s = 0
+                    new_plan = self._start_next_hop(t, rejections, errors)
+            if self._plan is None and self._idle_t0 is None:
+                self._idle_t0 = t
             sample = self._sample(t)
         except Exception as exn:  # noqa: BLE001 - the controller must never raise
             errors.append(f'{type(exn).__name__}: {exn}')
@@ -492,7 +554,7 @@ class HopController:
                 continue
             self._pending_goals -= len(item.payload)
             for goal in item.payload:
-                if len(self._queue) >= self.settings.goal_queue_size:  # filled meanwhile
+                if self.queue_length >= self.settings.goal_queue_size:  # filled meanwhile
                     rejections.append(self._queue_full(t, goal))
                 else:
                     self._queue.append(goal)
@@ -547,53 +609,87 @@ class HopController:
             self._last_safe_sample = None
 
     def _planning_start(self, t: float) -> tuple[StartState, str]:
-        reference = self._reference
-        if self.com_estimate_state(t) == 'fresh':
-            estimate = self._estimate
-            com = ComState(estimate.position_in_world, estimate.velocity_in_world)
-            return StartState(com, reference.left_foot, reference.right_foot), 'estimate'
-        return reference, 'reference'
+        """Start state of a hop launched at ``t`` (see the module docstring) and its source."""
+        plan = self._plan
+        reference = self._reference if plan is None else plan.end_start_state
+        if self.com_estimate_state(t) != 'fresh':
+            return reference, 'reference'
+        position = self._estimate.position_in_world
+        velocity = self._estimate.velocity_in_world
+        if plan is not None:  # carried forward to the boundary along the plan in flight
+            now = plan.sample(t - self._plan_t0)
+            end = reference.com
+            position = position + (end.position_in_world - now.com_position_in_world)
+            velocity = velocity + (end.velocity_in_world - now.com_velocity_in_world)
+        com = ComState(position, velocity)
+        return StartState(com, reference.left_foot, reference.right_foot), 'estimate'
 
-    def _start_next_hop(self, t: float, rejections: list[Rejection],
-                        errors: list[str]) -> bool:
-        from bcr_hop_planner.planner import plan_hop
+    def _launch_next_hop(self, t: float, errors: list[str]) -> None:
+        """Pop the next goal and launch its plan if it is due (at most one per tick)."""
         if not self._queue:
-            if self._idle_t0 is None:
-                self._idle_t0 = t
-            return False
+            return
+        plan = self._plan
+        ahead = self.settings.plan_ahead_s
+        if plan is not None and t - self._plan_t0 < plan.duration - ahead - TIME_EPSILON_S:
+            return
+        if self._pending_params is not None:
+            self.params = self._pending_params
+            self._pending_params = None
+        if self._pending_feet is not None and plan is None:
+            self.feet = self._pending_feet  # in flight: the feet of the hop in flight stay
+            self._pending_feet = None
         goal = self._queue.popleft()
         try:
             start, source = self._planning_start(t)
         except ConfigError as exn:  # e.g. the estimate is below the ground
-            start, source = self._reference, 'reference'
+            start = self._reference if plan is None else plan.end_start_state
+            source = 'reference'
             errors.append(f'COM estimate unusable, planned from the reference state: {exn}')
-        began = time.perf_counter()
+        params = self.params
+        feet = self._pending_feet if self._pending_feet is not None else self.feet
+        from bcr_hop_planner.planner import plan_hop
+
+        def job() -> tuple[Any, Optional[BaseException], float]:
+            began = time.perf_counter()
+            try:
+                return plan_hop(start, goal, params, feet), None, time.perf_counter() - began
+            except Exception as exn:  # noqa: BLE001 - reported at the start tick
+                return None, exn, time.perf_counter() - began
+
         try:
-            plan = plan_hop(start, goal, self.params, self.feet)
-        except InfeasibleGoal as exn:
-            self._plan_compute_s = time.perf_counter() - began
-            rejections.append(self.reject(t, 'infeasible', str(exn), goal))
-            self._idle_t0 = t if self._idle_t0 is None else self._idle_t0
+            future = self._plan_runner(job)
+        except Exception as exn:  # noqa: BLE001 - e.g. the worker pool is shut down
+            future = _Done(lambda: (None, exn, 0.0))
+        self._next = _NextHop(goal, source, None if plan is not None else t + ahead, future)
+
+    def _start_next_hop(self, t: float, rejections: list[Rejection],
+                        errors: list[str]) -> bool:
+        """Start the launched hop at ``t`` (waits for its plan); False if it failed."""
+        upcoming = self._next
+        self._next = None
+        try:
+            plan, exn, compute_s = upcoming.result.result()
+        except Exception as error:  # noqa: BLE001 - the runner itself failed
+            plan, exn, compute_s = None, error, float('nan')
+        self._plan_compute_s = compute_s
+        goal = upcoming.goal
+        if exn is not None or plan is None:
+            if isinstance(exn, InfeasibleGoal):
+                reason, message = 'infeasible', str(exn)
+            elif isinstance(exn, ConfigError):
+                reason, message = 'invalid', str(exn)
+            elif isinstance(exn, BcrError):
+                reason, message = 'model', str(exn)
+            else:  # a planner bug must not stop the robot
+                reason, message = 'internal', f'{type(exn).__name__}: {exn}'
+            rejections.append(self.reject(t, reason, message, goal))
             return False
-        except ConfigError as exn:
-            self._plan_compute_s = time.perf_counter() - began
-            rejections.append(self.reject(t, 'invalid', str(exn), goal))
-            self._idle_t0 = t if self._idle_t0 is None else self._idle_t0
-            return False
-        except BcrError as exn:
-            self._plan_compute_s = time.perf_counter() - began
-            rejections.append(self.reject(t, 'model', str(exn), goal))
-            self._idle_t0 = t if self._idle_t0 is None else self._idle_t0
-            return False
-        except Exception as exn:  # noqa: BLE001 - a planner bug must not stop the robot
-            self._plan_compute_s = time.perf_counter() - began
-            rejections.append(self.reject(t, 'internal', f'{type(exn).__name__}: {exn}', goal))
-            self._idle_t0 = t if self._idle_t0 is None else self._idle_t0
-            return False
-        self._plan_compute_s = time.perf_counter() - began
+        if self._pending_feet is not None:
+            self.feet = self._pending_feet
+            self._pending_feet = None
         self._plan = plan
         self._plan_t0 = t
-        self._planned_from = source
+        self._planned_from = upcoming.source
         self._hop_index += 1
         self._idle_t0 = None
         self._last_plan_t = t
@@ -655,7 +751,7 @@ class HopController:
             joint_positions=positions, joint_velocities=velocities,
             base_position_in_world=q[0:3].copy(), base_quaternion_in_world=q[3:7].copy(),
             sample=sample, hop_index=self._hop_index, hop_time=self._hop_time(t),
-            new_plan=new_plan, plan=self._plan, queue_length=len(self._queue),
+            new_plan=new_plan, plan=self._plan, queue_length=self.queue_length,
             com_estimate_state=self.com_estimate_state(t), planned_from=self._planned_from,
             zmp_margin_m=margin, ik_residual=residual, ik_residuals=residuals,
             ik_converged=bool(getattr(result, 'converged', True)),
@@ -682,7 +778,7 @@ class HopController:
             joint_velocities=velocities, base_position_in_world=q[0:3].copy(),
             base_quaternion_in_world=q[3:7].copy(), sample=sample,
             hop_index=self._hop_index, hop_time=self._hop_time(t), new_plan=False,
-            plan=self._plan, queue_length=len(self._queue),
+            plan=self._plan, queue_length=self.queue_length,
             com_estimate_state=self.com_estimate_state(t), planned_from=self._planned_from,
             zmp_margin_m=float('nan'), ik_residual=float('nan'), ik_residuals={},
             ik_converged=False,

@@ -20,6 +20,7 @@ Inputs are applied at the first tick with ``t_k >= header.stamp`` (zero stamp: t
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 import gc
 import os
 import sys
@@ -44,7 +45,8 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from bcr_hop_planner import ros_messages, ros_params
-from bcr_hop_planner.controller import HopController, PolylineSampler, TickOutput
+from bcr_hop_planner.controller import (HopController, plan_polylines, PolylineSampler,
+                                        TickOutput)
 from bcr_hop_planner.exceptions import BcrError
 
 NS_PER_S = 1_000_000_000
@@ -55,6 +57,9 @@ TRAJECTORY_RESEND_S = 1.0  # trajectory markers are re-sent at least this often 
 TRAJECTORY_POINTS = 60
 REJECTION_WARN_S = 5.0  # /diagnostics is WARN for this long after a rejected goal [s]
 TRAJECTORY_SAMPLES_PER_TICK = 3  # the markers are complete 20 ticks after a plan starts
+DEFERRED_SLACK_S = 4e-4  # wall mode: deferred work runs if this much of the period is left [s]
+MAX_DEFERRED = 4  # deferred diagnostics waiting at most (more are dropped)
+GATE_LEAD_NS = 250_000  # wall mode: the plan worker is parked this long before a tick [ns]
 SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock')
 
 
@@ -74,8 +79,13 @@ class HopPlannerNode(Node):
         config = ros_params.declare_parameters(self)
         from bcr_hop_planner.robot_model import default_robot, load_robot
         robot = load_robot(urdf_path=config.urdf_path) if config.urdf_path else default_robot()
+        self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
+        # The hop plans (1-2 ms each) run in this worker, launched plan_ahead_s before the hop
+        # boundary, so that no tick pays for one (the tick that starts the hop waits for it).
+        worker = PlanWorker(gated=not self.use_sim_time)
         controller = HopController(robot, config.params, config.feet, config.settings,
-                                   config.start)
+                                   config.start, ik_weights=config.ik_weights,
+                                   plan_runner=self._run_plan)
         # Instance attributes
         self.config = config
         self.controller = controller
@@ -83,7 +93,6 @@ class HopPlannerNode(Node):
         self.ticks = 0
         self.ticks_skipped = 0
         self.last_tick_stamp_ns: Optional[int] = None
-        self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         self._lock = threading.Lock()
         self._rate = config.control_rate_hz
         self._t0_ns: Optional[int] = None
@@ -106,6 +115,9 @@ class HopPlannerNode(Node):
         self._last_rejection_ns: Optional[int] = None
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
+        self._worker = worker
+        self._worker_polylines: Optional[tuple] = None  # (plan, (COM, ZMP)) from the worker
+        self._deferred: list = []  # (function, args) run after the tick's outputs are out
 
         self.pub_joint_states = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_markers = self.create_publisher(MarkerArray, 'zmp_markers', 10)
@@ -158,6 +170,19 @@ class HopPlannerNode(Node):
         mode = 'sim time (lockstep with /clock)' if self.use_sim_time else 'wall clock'
         self.get_logger().info(f'planner_node: {len(robot.joint_names)} joints, {self._rate} Hz, '
                                f'frame {self._frame!r}, {mode}')
+
+    def _run_plan(self, job: Any) -> Any:
+        """The controller's plan_runner: the plan, then its display polylines, in the worker."""
+        def work() -> Any:
+            result = job()
+            plan = result[0]
+            if plan is not None:
+                try:
+                    self._worker_polylines = (plan, plan_polylines(plan, TRAJECTORY_POINTS))
+                except Exception:  # noqa: BLE001 - display only; the tick samples them
+                    self._worker_polylines = None
+            return result
+        return _GatedFuture(self._worker.submit(work), self._worker)
 
     # ------------------------------------------------------------------ time
     def tick_stamp_ns(self, k: int) -> int:
@@ -319,8 +344,15 @@ class HopPlannerNode(Node):
             self._t0_ns = self.get_clock().now().nanoseconds
         t0_mono = time.monotonic_ns()
         k = 0
+        worker = self._worker
         while not self._stop.is_set():
             target = t0_mono + (k * NS_PER_S) // self._rate
+            # Wake early to park the plan worker (taking the GIL from it can take up to the
+            # switch interval), then sleep to the tick: the tick runs without the worker.
+            remaining = target - GATE_LEAD_NS - time.monotonic_ns()
+            if remaining > 0:
+                time.sleep(remaining / NS_PER_S)
+            worker.hold()
             remaining = target - time.monotonic_ns()
             if remaining > 0:
                 time.sleep(remaining / NS_PER_S)
@@ -329,16 +361,27 @@ class HopPlannerNode(Node):
                 skip = int(lateness_s * self._rate)
                 self.ticks_skipped += skip
                 k += skip
+                worker.release()
                 continue
             if not self.context.ok():
+                worker.release()
                 break  # shutting down (e.g. SIGINT): rclpy invalidated the publishers
             try:
                 self.run_tick(k, lateness_s)
+                # Work not needed for the command (diagnostics) runs after the tick's outputs
+                # are out, when enough of the period is left before the next tick.
+                if self._deferred:
+                    next_target = t0_mono + ((k + 1) * NS_PER_S) // self._rate
+                    if next_target - time.monotonic_ns() > DEFERRED_SLACK_S * NS_PER_S:
+                        function, args = self._deferred.pop(0)
+                        function(*args)
             except Exception as exn:  # noqa: BLE001 - never stop publishing
                 if not self.context.ok():
+                    worker.release()
                     break
                 self.get_logger().error(f'tick {k} failed: {type(exn).__name__}: {exn}',
                                         throttle_duration_sec=1.0)
+            worker.release()
             k += 1
 
     def run_tick(self, k: int, lateness_s: float) -> TickOutput:
@@ -368,8 +411,14 @@ class HopPlannerNode(Node):
         if self._timing_log_path:
             self._timing_log.append((k, time.monotonic() - compute_s, lateness_s, compute_s))
         if self.ticks % self.config.diagnostics_every_ticks == 0:
-            self.pub_diagnostics.publish(self._diagnostics(out, stamp_ns))
+            if self.use_sim_time:  # lockstep: out with the tick (drivers may wait for it)
+                self._publish_diagnostics(out, stamp_ns)
+            elif len(self._deferred) < MAX_DEFERRED:
+                self._deferred.append((self._publish_diagnostics, (out, stamp_ns)))
         return out
+
+    def _publish_diagnostics(self, out: TickOutput, stamp_ns: int) -> None:
+        self.pub_diagnostics.publish(self._diagnostics(out, stamp_ns))
 
     def _publish(self, out: TickOutput, stamp_ns: int) -> None:
         # Pre-serialized (CDR) messages: rclpy's Python-to-C conversion of a message costs
@@ -386,8 +435,12 @@ class HopPlannerNode(Node):
         if out.plan is not self._trajectory_plan:
             self._trajectory_plan = out.plan
             self._trajectories = None
-            self._sampler = None if out.plan is None else PolylineSampler(out.plan,
-                                                                          TRAJECTORY_POINTS)
+            self._sampler = None
+            prepared = self._worker_polylines
+            if prepared is not None and prepared[0] is out.plan:  # sampled by the worker
+                self._trajectories = prepared[1]
+            elif out.plan is not None:  # e.g. a controller without the worker: a few per tick
+                self._sampler = PolylineSampler(out.plan, TRAJECTORY_POINTS)
         if self._sampler is not None:
             try:
                 if self._sampler.advance(TRAJECTORY_SAMPLES_PER_TICK):
@@ -485,6 +538,7 @@ class HopPlannerNode(Node):
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
+        self._worker.close()
         try:
             self.write_timing_log()
         except OSError as exn:
@@ -492,6 +546,71 @@ class HopPlannerNode(Node):
         if self._com_reader is not None:
             self._com_reader.destroy_node()
         super().destroy_node()
+
+
+class PlanWorker:
+    """One worker thread for the hop plans; gated, it only runs between the ticks.
+
+    Python threads share the GIL: a plan running while a tick runs would slow the tick down
+    (the interpreter switches threads every switch interval). Gated, the worker parks itself
+    (at its next Python or C call, via a thread-local profile hook; ~2000 calls per plan) while
+    the control thread holds the gate, from shortly before each tick to the end of its work.
+    The results do not depend on the gating (the controller waits for the plan at the tick
+    that starts the hop).
+
+    Args:
+        gated: Honour :meth:`hold` (wall clock); False: run freely (sim time).
+    """
+
+    def __init__(self, gated: bool = True) -> None:
+        self.gated = gated
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='bcr_plan')
+        self._open = threading.Event()
+        self._open.set()
+
+    def submit(self, job: Any) -> Any:
+        """Run ``job()`` in the worker; return its ``concurrent.futures.Future``."""
+        return self._pool.submit(self._run, job)
+
+    def hold(self) -> None:
+        """Park the worker at its next call (until :meth:`release`)."""
+        if self.gated:
+            self._open.clear()
+
+    def release(self) -> None:
+        """Let the worker run again."""
+        self._open.set()
+
+    def close(self) -> None:
+        """Stop the worker (a plan in progress finishes; queued ones are dropped)."""
+        self._open.set()
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def _run(self, job: Any) -> Any:
+        if not self.gated:
+            return job()
+        sys.setprofile(self._park)  # this thread only
+        try:
+            return job()
+        finally:
+            sys.setprofile(None)
+
+    def _park(self, frame: Any, event: str, arg: Any) -> None:
+        if not self._open.is_set():
+            self._open.wait()
+
+
+class _GatedFuture:
+    """A worker's future; waiting for it opens the gate (else the worker could not finish)."""
+
+    def __init__(self, future: Any, worker: PlanWorker) -> None:
+        self._future = future
+        self._worker = worker
+
+    def result(self) -> Any:
+        if not self._future.done():
+            self._worker.release()
+        return self._future.result()
 
 
 def _ignore(msg: Any) -> None:

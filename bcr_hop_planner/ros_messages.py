@@ -223,7 +223,9 @@ class ZmpMarkers:
             self._zmp.action = Marker.ADD
             _set_point(self._zmp.pose.position, zmp_in_world)
         polygon = np.asarray(support_polygon_in_world, dtype=float).reshape(-1, 2)
-        key = polygon.tobytes() + np.float64(ground_z).tobytes()
+        # no polygon (flight): the DELETE does not depend on the (moving) sole height
+        key = (polygon.tobytes() + np.float64(ground_z).tobytes() if polygon.shape[0] >= 3
+               else b'')
         if (key != self._polygon_key or self._polygon_sent_ns is None
                 or stamp_ns - self._polygon_sent_ns >= self.resend_ns):
             if key != self._polygon_key:

@@ -1,7 +1,8 @@
 """The node's ROS parameters: one spec per parameter, descriptors, validation, the node config.
 
 The hop parameters are a view of :class:`~bcr_hop_planner.config.HopParams` (``hop.<field>``)
-and :class:`~bcr_hop_planner.config.FootGeometry` (``feet.<field>``); the node parameters
+and :class:`~bcr_hop_planner.config.FootGeometry` (``feet.<field>``), the IK weights of
+:class:`~bcr_hop_planner.ik.IkWeights` (``ik.<field>``, read-only); the node parameters
 (``control_rate_hz``, ``world_frame``, ...) complete them. Every parameter is declared with a
 ``ParameterDescriptor`` (description with its unit, range where ROS supports one, read-only
 where a change needs a restart). The on-set callback (:func:`validate_changes`) rebuilds the
@@ -25,9 +26,11 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from bcr_hop_planner.config import FootGeometry, HopParams, StartState, standing_start
 from bcr_hop_planner.controller import ControllerSettings
 from bcr_hop_planner.exceptions import BcrError, ConfigError
+from bcr_hop_planner.ik import IkWeights
 
 HOP_PREFIX = 'hop.'
 FEET_PREFIX = 'feet.'
+IK_PREFIX = 'ik.'
 
 
 @dataclass(frozen=True)
@@ -96,8 +99,17 @@ _RANGES: dict[str, tuple[float, float]] = {
     'max_ground_change': (0.0, 2.0),
     'length': (0.01, 1.0), 'width': (0.01, 1.0), 'half_separation': (0.005, 1.0),
 }
+# Ranges of the IkWeights fields (ik.<field>).
+_IK_RANGES: dict[str, tuple[float, float]] = {
+    'com': (0.0, 1000.0), 'feet': (0.0, 1000.0), 'trunk_attitude': (0.0, 1000.0),
+    'angular_momentum': (0.0, 1000.0), 'posture': (0.0, 1.0), 'damping': (1e-12, 1.0),
+    'max_iterations': (1, 100), 'com_tolerance': (1e-12, 1.0), 'sole_tolerance': (1e-12, 1.0),
+    'soft_tolerance': (1e-12, 1.0), 'step_tolerance': (1e-12, 1.0),
+    'soft_progress': (1e-6, 1.0), 'limit_passes': (0, 100),
+}
 _CHOICES = {'vertical_mode': ('default', 'paper'), 'zmp_mode': ('constrained', 'closed_form')}
 _ATTRIBUTE = re.compile(r'^        (\w+): (.*)$')
+_UNIT = re.compile(r'\s*\[(?!\s*-?[\d.]+\s*,)([^\]]+)\]')
 
 
 def _attribute_docs(cls: type) -> dict[str, tuple[str, str]]:
@@ -122,26 +134,29 @@ def _attribute_docs(cls: type) -> dict[str, tuple[str, str]]:
     out = {}
     for name, parts in docs.items():
         text = ' '.join(parts)
-        unit_match = re.search(r'\[([^\]]+)\]', text)
+        # units are in brackets; an interval like [0, 1] is not a unit
+        unit_match = _UNIT.search(text)
         unit = unit_match.group(1) if unit_match else '-'
-        text = re.sub(r'\s*\[[^\]]+\]', '', text).rstrip('.')
+        text = _UNIT.sub('', text).rstrip('.')
         text = text.replace('``', '')
         out[name] = (unit, text)
     return out
 
 
-def _dataclass_specs(cls: type, prefix: str) -> list[ParamSpec]:
+def _dataclass_specs(cls: type, prefix: str,
+                     ranges: Mapping[str, tuple[float, float]] = _RANGES,
+                     read_only: bool = False) -> list[ParamSpec]:
     specs = []
     defaults = cls()
     docs = _attribute_docs(cls)
     for item in fields(cls):
         unit, description = docs.get(item.name, ('-', item.name.replace('_', ' ')))
-        low, high = _RANGES.get(item.name, (None, None))
+        low, high = ranges.get(item.name, (None, None))
         default = getattr(defaults, item.name)
         if isinstance(default, tuple):
             default = [float(value) for value in default]
         specs.append(ParamSpec(prefix + item.name, default, unit, description, low, high,
-                               False, _CHOICES.get(item.name, ())))
+                               read_only, _CHOICES.get(item.name, ())))
     return specs
 
 
@@ -157,9 +172,13 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
               0.001, 10.0),
     ParamSpec('goal_queue_size', 16, '-', 'maximum queued goals; the newest is rejected when '
               'full', 1, 1000, True),
-    ParamSpec('limit_output', False, '-', 'pass every IK output through the safety '
-              'OutputLimiter (URDF velocity and position limits, NaN hold) before publishing',
-              read_only=True),
+    ParamSpec('limit_output', True, '-', 'pass every IK output through the safety '
+              'OutputLimiter (URDF velocity and position limits, NaN hold) before publishing; '
+              'false only to see the raw IK output', read_only=True),
+    ParamSpec('plan_ahead_s', 0.01, 's', 'the next hop is planned in a worker thread this long '
+              'before the hop boundary, from the COM estimate of that tick carried forward '
+              'along the plan in flight (from idle: the hop starts this long after its goal is '
+              'taken in); 0 = plan at the boundary inside the tick', 0.0, 1.0),
     ParamSpec('urdf_path', '', '-', 'URDF of the robot; empty = the shipped robot (a '
               'robot_description message replaces it)', read_only=True),
     ParamSpec('diagnostics_rate_hz', 10.0, 'Hz', 'rate of /diagnostics (every '
@@ -179,7 +198,9 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
 )
 HOP_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(HopParams, HOP_PREFIX))
 FEET_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(FootGeometry, FEET_PREFIX))
-PARAMETER_SPECS: tuple[ParamSpec, ...] = NODE_SPECS + HOP_SPECS + FEET_SPECS
+IK_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(IkWeights, IK_PREFIX, _IK_RANGES,
+                                                         read_only=True))
+PARAMETER_SPECS: tuple[ParamSpec, ...] = NODE_SPECS + HOP_SPECS + FEET_SPECS + IK_SPECS
 SPECS_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in PARAMETER_SPECS}
 
 
@@ -198,6 +219,7 @@ class NodeConfig:
         start: Initial standing state.
         timing_log_path: Per-tick timing CSV written at shutdown ('' = off).
         realtime_priority: SCHED_FIFO priority of the control thread (0 = off).
+        ik_weights: Weights and iteration settings of the IK.
     """
 
     params: HopParams
@@ -210,6 +232,7 @@ class NodeConfig:
     start: StartState
     timing_log_path: str = ''
     realtime_priority: int = 0
+    ik_weights: IkWeights = IkWeights()
 
     @property
     def diagnostics_every_ticks(self) -> int:
@@ -260,7 +283,10 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
                                   int(merged['goal_queue_size']),
                                   limit_output=bool(merged['limit_output']),
                                   com_state_max_deviation_m=float(
-                                      merged['com_state_max_deviation_m']))
+                                      merged['com_state_max_deviation_m']),
+                                  plan_ahead_s=float(merged['plan_ahead_s']))
+    ik_weights = IkWeights(**{spec.name[len(IK_PREFIX):]: merged[spec.name]
+                              for spec in IK_SPECS})
     world_frame = str(merged['world_frame'])
     if not world_frame:
         raise ConfigError("world_frame must not be empty, got world_frame=''")
@@ -269,7 +295,8 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
                            float(merged['start.yaw']))
     return NodeConfig(params, feet, settings, int(rate), world_frame,
                       str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start,
-                      str(merged['timing_log_path']), int(merged['realtime_priority']))
+                      str(merged['timing_log_path']), int(merged['realtime_priority']),
+                      ik_weights)
 
 
 def declare_parameters(node: Any) -> NodeConfig:

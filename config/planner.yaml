@@ -9,7 +9,8 @@
     com_state_timeout_s: 0.1  # [s] age after which the COM estimate is stale and hops are planned from the reference state
     com_state_max_deviation_m: 0.15  # [m] a COM estimate farther than this from the COM reference is implausible and ignored (counted in diagnostics)
     goal_queue_size: 16  # [-] maximum queued goals; the newest is rejected when full
-    limit_output: false  # [-] pass every IK output through the safety OutputLimiter (URDF velocity and position limits, NaN hold) before publishing
+    limit_output: true  # [-] pass every IK output through the safety OutputLimiter (URDF velocity and position limits, NaN hold) before publishing; false only to see the raw IK output
+    plan_ahead_s: 0.01  # [s] the next hop is planned in a worker thread this long before the hop boundary, from the COM estimate of that tick carried forward along the plan in flight (from idle: the hop starts this long after its goal is taken in); 0 = plan at the boundary inside the tick
     urdf_path: ''  # [-] URDF of the robot; empty = the shipped robot (a robot_description message replaces it)
     diagnostics_rate_hz: 10.0  # [Hz] rate of /diagnostics (every round(control_rate_hz / diagnostics_rate_hz) ticks)
     timing_log_path: ''  # [-] benchmarks: write every tick's timing (k, lateness, compute time) as CSV to this file at shutdown; empty = off
@@ -46,3 +47,17 @@
       length: 0.1  # [m] Sole length along the foot's x axis, > 0
       width: 0.055  # [m] Sole width along the foot's y axis, > 0
       half_separation: 0.0485  # [m] Lateral distance from the feet's midpoint to each sole centre
+    ik:
+      com: 10.0  # [-] COM task weight; the rows are divided by the characteristic length l
+      feet: 10.0  # [1/m] Sole task weight (both soles, position rows and attitude rows)
+      trunk_attitude: 0.03  # [-] Multiplies the plan's w_W0 (eq. 24)
+      angular_momentum: 3.0  # [-] Multiplies the plan's bracket of eq. 25; rows divided by m l^2
+      posture: 0.01  # [1/iteration] Gain of the weak posture step towards the reference posture, projected onto the null space of the weighted tasks, in [0, 1]
+      damping: 1e-06  # [-] Damping k of the singularity-robust inverse, > 0
+      max_iterations: 4  # [-] Newton-Raphson iterations per tick, >= 1
+      com_tolerance: 1e-06  # [m] COM error under which the COM task counts as met
+      sole_tolerance: 1e-06  # [m] Sole position / attitude error under which a sole is met
+      soft_tolerance: 1e-06  # [-] Weighted trunk / angular-momentum row error under which they are met
+      step_tolerance: 1e-05  # [rad or m] Once the COM and soles are met, stop when the last step was below this (the soft tasks conflict and are settled)
+      soft_progress: 0.8  # [-] Once the COM and soles are met, stop when a step did not bring the weighted soft-task cost below this fraction of its previous value, in (0, 1]
+      limit_passes: 3  # [-] Clamp-and-re-solve passes for the joint limits, >= 0

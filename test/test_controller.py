@@ -289,3 +289,130 @@ def test_the_optional_output_limiter_keeps_every_joint_within_its_urdf_limits(ro
                                [o.joint_velocities for o in outs])
     assert check.ok, check.summary()
     assert any(o.limit_message for o in outs)  # it did have to limit something
+
+
+class RecordingRunner:
+    """A plan_runner that runs the job in a worker thread and records the launch times."""
+
+    def __init__(self, controller_time):
+        from concurrent.futures import ThreadPoolExecutor
+        self.pool = ThreadPoolExecutor(max_workers=1)
+        self.launched: list[float] = []
+        self.controller_time = controller_time
+
+    def __call__(self, job):
+        self.launched.append(self.controller_time[0])
+        return self.pool.submit(job)
+
+
+def test_planning_ahead_launches_before_the_boundary_and_starts_on_it(robot):
+    ahead_ticks = 3
+    now = [0.0]
+    runner = RecordingRunner(now)
+    controller = HopController(robot, settings=ControllerSettings(
+        RATE_HZ, plan_ahead_s=ahead_ticks * DT), plan_runner=runner)
+    controller.push_goals([goal(0.04), goal(0.08), goal(0.12)])
+    outs = []
+    for k in range(170):
+        now[0] = k * DT
+        outs.append(controller.step(k * DT))
+    per_hop = int(round(HopParams().T / DT))
+    starts = [k for k, out in enumerate(outs) if out.new_plan]
+    # from idle: the hop starts plan_ahead_s after its goal was taken in; then back to back
+    assert starts == [ahead_ticks, ahead_ticks + per_hop, ahead_ticks + 2 * per_hop]
+    launches = [round(t / DT) for t in runner.launched]
+    assert launches == [0, starts[1] - ahead_ticks, starts[2] - ahead_ticks]
+    assert controller.hops_completed == 3 and all(out.error == '' for out in outs)
+    # a launched goal counts as queued until its hop starts
+    assert outs[0].queue_length == 3 and outs[ahead_ticks].queue_length == 2
+    runner.pool.shutdown()
+
+
+def test_planning_ahead_from_the_reference_gives_the_same_hops_as_at_the_boundary(robot):
+    # without a COM estimate the start of the next hop is known ahead: same plans, same ticks
+    goals = [goal(0.04), goal(0.04, 0.03, 0.3)]
+    runs = []
+    for ahead in (0.0, 5 * DT):
+        controller = make(robot, plan_ahead_s=ahead)
+        controller.push_goals(goals)
+        runs.append([controller.step(k * DT) for k in range(120)])
+    shift = 5
+    plans_a = [out.plan for out in runs[0] if out.new_plan]
+    plans_b = [out.plan for out in runs[1] if out.new_plan]
+    assert len(plans_a) == len(plans_b) == 2
+    for a, b in zip(plans_a, plans_b):
+        assert a.start.com.position_in_world.tobytes() == b.start.com.position_in_world.tobytes()
+        assert a.duration == b.duration
+    starts_a = [k for k, out in enumerate(runs[0]) if out.new_plan]
+    starts_b = [k for k, out in enumerate(runs[1]) if out.new_plan]
+    assert starts_b == [k + shift for k in starts_a]
+
+
+def test_planning_ahead_carries_the_estimate_forward_along_the_plan_in_flight(robot):
+    ahead_ticks = 4
+    controller = make(robot, plan_ahead_s=ahead_ticks * DT, com_state_timeout_s=0.05)
+    controller.push_goals([goal(0.04), goal(0.08)])
+    offset = np.array([0.002, -0.001, 0.001])
+    velocity_offset = np.array([0.01, 0.02, -0.01])
+    outs = []
+    for k in range(60):
+        out = controller.step(k * DT)
+        outs.append(out)
+        # an estimate that deviates from the reference by a constant offset
+        sample = out.sample
+        controller.push_com_estimate(ComState(sample.com_position_in_world + offset,
+                                              sample.com_velocity_in_world + velocity_offset))
+    starts = [k for k, out in enumerate(outs) if out.new_plan]
+    second = outs[starts[1]]
+    assert second.planned_from == 'estimate'
+    end = outs[starts[0]].plan.end_start_state.com
+    launch = starts[1] - ahead_ticks
+    # the estimate taken in at the launch tick was pushed after the tick before it, and it is
+    # carried forward by the reference's change from the launch tick to the boundary
+    estimate, now = outs[launch - 1].sample, outs[launch].sample
+    np.testing.assert_allclose(
+        second.plan.start.com.position_in_world,
+        estimate.com_position_in_world + offset + end.position_in_world
+        - now.com_position_in_world, atol=1e-12)
+    np.testing.assert_allclose(
+        second.plan.start.com.velocity_in_world,
+        estimate.com_velocity_in_world + velocity_offset + end.velocity_in_world
+        - now.com_velocity_in_world, atol=1e-12)
+
+
+def test_a_plan_launched_ahead_that_fails_is_rejected_at_its_start_and_cancel_drops_one(robot):
+    ahead_ticks = 3
+    controller = make(robot, plan_ahead_s=ahead_ticks * DT)
+    controller.push_goals([goal(0.04), goal(1.5), goal(0.03)])
+    per_hop = int(round(HopParams().T / DT))
+    outs = run(controller, ahead_ticks + per_hop + 1)
+    end = outs[ahead_ticks + per_hop]  # the first hop ended; the infeasible one fails there
+    assert [r.reason for r in end.rejections] == ['infeasible']
+    assert end.mode == 'idle'
+    # the next goal was launched at once; cancel drops it before it starts
+    assert controller.queue_length == 1
+    assert controller.cancel() == 1 and not controller.busy
+    outs = run(controller, ahead_ticks + 2, k0=ahead_ticks + per_hop + 1)
+    assert not any(out.new_plan for out in outs) and outs[-1].mode == 'idle'
+
+
+def test_a_threaded_plan_runner_gives_bit_identical_outputs(robot):
+    from concurrent.futures import ThreadPoolExecutor
+    goals = [goal(0.04), goal(0.02, 0.02, 0.2)]
+    outputs = []
+    for pool in (None, ThreadPoolExecutor(max_workers=1)):
+        controller = HopController(robot, settings=ControllerSettings(
+            RATE_HZ, plan_ahead_s=0.05), plan_runner=None if pool is None else pool.submit)
+        controller.push_goals(goals)
+        outs = []
+        for k in range(120):
+            out = controller.step(k * DT)
+            outs.append(out)
+            controller.push_com_estimate(ComState(out.sample.com_position_in_world + 1e-3,
+                                                  out.sample.com_velocity_in_world))
+        outputs.append(outs)
+        if pool is not None:
+            pool.shutdown()
+    assert sum(out.new_plan for out in outputs[0]) == 2
+    for a, b in zip(*outputs):
+        assert a.q.tobytes() == b.q.tobytes() and a.v.tobytes() == b.v.tobytes()

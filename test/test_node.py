@@ -20,6 +20,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bcr_hop_planner import ros_messages as rm
+from bcr_hop_planner import ros_params as rm_params
 from bcr_hop_planner.config import HopParams
 from bcr_hop_planner.exceptions import BcrError
 from bcr_hop_planner.node import HopPlannerNode
@@ -29,6 +30,7 @@ RATE_HZ = 100
 DT_NS = 1_000_000_000 // RATE_HZ
 T0_NS = 5_000_000_000
 TIMEOUT_S = 10.0
+AHEAD_TICKS = round(rm_params.SPECS_BY_NAME['plan_ahead_s'].default * RATE_HZ)  # >= 1
 
 
 class Lockstep:
@@ -298,7 +300,9 @@ def test_an_input_stamped_by_another_clock_is_applied_at_once(context):
     try:
         wall_stamp = time.time_ns()  # far ahead of the sim clock (T0 = 5 s)
         run.send(run.goal, goal_msg(0.03, stamp_ns=wall_stamp), 'hop_goal')
-        run.step(1)
-        assert run.node.controller._hop_index == 1  # the hop started
+        run.step(1)  # taken in (and launched) at the tick after it was sent
+        assert run.node.controller._hop_index == 0 and run.node.controller.busy
+        run.step(AHEAD_TICKS)
+        assert run.node.controller._hop_index == 1  # the hop started plan_ahead_s later
     finally:
         run.close()

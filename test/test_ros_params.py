@@ -15,6 +15,7 @@ import yaml
 from bcr_hop_planner import ros_params
 from bcr_hop_planner.config import FootGeometry, HopParams
 from bcr_hop_planner.exceptions import ConfigError
+from bcr_hop_planner.ik import IkWeights
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(ROOT, 'config', 'planner.yaml')
@@ -32,6 +33,8 @@ def test_every_dataclass_field_is_a_parameter_with_a_description_and_unit():
     names = {spec.name for spec in ros_params.PARAMETER_SPECS}
     assert {f'hop.{f.name}' for f in fields(HopParams)} <= names
     assert {f'feet.{f.name}' for f in fields(FootGeometry)} <= names
+    assert {f'ik.{f.name}' for f in fields(IkWeights)} <= names
+    assert all(spec.read_only for spec in ros_params.IK_SPECS)  # the IK is built at start
     for required in ('control_rate_hz', 'world_frame', 'com_state_timeout_s',
                      'goal_queue_size', 'urdf_path'):
         assert required in names
@@ -46,6 +49,9 @@ def test_every_dataclass_field_is_a_parameter_with_a_description_and_unit():
 def test_defaults_build_the_dataclass_defaults():
     config = ros_params.config_from_values({})
     assert config.params == HopParams() and config.feet == FootGeometry()
+    assert config.ik_weights == IkWeights()  # the IK's own defaults, unchanged
+    assert config.settings.limit_output  # output safety is on unless switched off
+    assert not ros_params.config_from_values({'limit_output': False}).settings.limit_output
     assert config.control_rate_hz == 500 and config.world_frame == 'world'
     assert config.diagnostics_every_ticks == 50
 
@@ -59,6 +65,9 @@ def test_defaults_build_the_dataclass_defaults():
     ({'control_rate_hz': 5000}, 'control_rate_hz'),
     ({'world_frame': ''}, 'world_frame'),
     ({'no_such': 1}, 'unknown'),
+    ({'ik.posture': 1.5}, 'ik.posture'),            # ROS range
+    ({'ik.soft_progress': 0.0}, 'soft_progress'),   # IkWeights' own check
+    ({'plan_ahead_s': -0.01}, 'plan_ahead_s'),
 ])
 def test_bad_values_are_rejected_naming_the_value(values, message):
     with pytest.raises(ConfigError, match=message):
@@ -81,10 +90,17 @@ def test_the_params_file_lists_every_parameter_with_a_unit_comment():
     values = flatten(yaml.safe_load(text)['/**']['ros__parameters'])
     assert set(values) == set(ros_params.SPECS_BY_NAME)
     assert ros_params.config_from_values(values).params == HopParams()
+    lines_by_name = {}
+    group = ''
+    for line in text.splitlines():
+        key = line.strip().partition(':')[0]
+        if line.startswith('    ') and not line.startswith('      '):
+            group = key if line.rstrip().endswith(':') else ''
+            if group:
+                continue
+        lines_by_name[f'{group}.{key}' if group and line.startswith('      ') else key] = line
     for spec in ros_params.PARAMETER_SPECS:
-        key = spec.name.rpartition('.')[2]
-        line = next(line for line in text.splitlines() if line.strip().startswith(f'{key}:'))
-        assert f'# [{spec.unit}]' in line
+        assert f'# [{spec.unit}]' in lines_by_name[spec.name]
 
 
 def test_the_params_file_loads_through_ros_arguments(context):
@@ -94,6 +110,23 @@ def test_the_params_file_loads_through_ros_arguments(context):
         config = ros_params.declare_parameters(node)
         assert config.params == HopParams()
         assert node.describe_parameter('hop.T1').description.startswith('Lift-off time')
+    finally:
+        node.destroy_node()
+
+
+def test_ik_weights_from_a_params_file_reach_the_nodes_ik(context, tmp_path):
+    from bcr_hop_planner.node import HopPlannerNode
+    params = tmp_path / 'ik.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    use_sim_time: true\n    ik:\n'
+                      '      trunk_attitude: 0.01\n      angular_momentum: 10.0\n'
+                      '      max_iterations: 6\n')
+    node = HopPlannerNode(context=context, cli_args=['--ros-args', '--params-file',
+                                                     str(params)])
+    try:
+        weights = node.controller._ik.weights
+        assert (weights.trunk_attitude, weights.angular_momentum) == (0.01, 10.0)
+        assert weights.max_iterations == 6 and weights.com == IkWeights().com
+        assert node.describe_parameter('ik.angular_momentum').read_only
     finally:
         node.destroy_node()
 
