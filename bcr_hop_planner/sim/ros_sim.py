@@ -210,9 +210,9 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
         frame_rate_hz: Keep qpos snapshots at this rate for rendering (0: none) [Hz].
         on_frame: Called with the MuJoCo data at each snapshot.
         timeout: Wall-clock budget for the whole run [s].
-        node_ik_weights: ``'sim'``: the node's controller uses :func:`sim_ik_weights` (set
-            in-process; the node has no IK-weight parameters); ``'node'``: the node's own;
-            or an ``IkWeights``.
+        node_ik_weights: ``'sim'``: the node runs with :func:`sim_ik_weights` (its
+            ``ik.trunk_attitude`` and ``ik.angular_momentum`` parameters); ``'node'``: the
+            node's own defaults; or an ``IkWeights`` (those two fields are passed).
         message_timeout: Longest wait for one message of the lockstep [s].
         clock_step_ticks: Control ticks per /clock step (1: strict per-tick lockstep; more
             runs faster: the node computes that many ticks from the COM estimate published
@@ -228,7 +228,6 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
     import rclpy
     from rclpy.parameter import Parameter
 
-    from bcr_hop_planner.controller import HopController
     from bcr_hop_planner.node import HopPlannerNode
 
     if isinstance(clock_step_ticks, bool) or int(clock_step_ticks) != clock_step_ticks \
@@ -243,14 +242,19 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
     node = driver = None
     began = time.monotonic()
     try:
-        node = HopPlannerNode(context=context, parameter_overrides=[
-            Parameter('use_sim_time', Parameter.Type.BOOL, True)])
-        config = node.config
+        overrides = [Parameter('use_sim_time', Parameter.Type.BOOL, True)]
+        weights = None
         if node_ik_weights != 'node':
             weights = sim_ik_weights() if node_ik_weights == 'sim' else node_ik_weights
-            node.controller = HopController(node.controller.robot, config.params, config.feet,
-                                            config.settings, config.start,
-                                            ik_weights=weights)
+            overrides += [Parameter(f'ik.{name}', value=getattr(weights, name))
+                          for name in ('trunk_attitude', 'angular_momentum')]
+        node = HopPlannerNode(context=context, parameter_overrides=overrides)
+        config = node.config
+        if weights is not None and getattr(config, 'ik_weights', None) is not None:
+            for name in ('trunk_attitude', 'angular_momentum'):
+                if getattr(config.ik_weights, name) != getattr(weights, name):
+                    raise BcrError(f'the node did not take ik.{name}={getattr(weights, name)}:'
+                                   f' it runs with {getattr(config.ik_weights, name)}')
         params = config.params
         rate = int(round(config.control_rate_hz))
         if abs(rate - sim_config.control_rate_hz) > 1e-9:
