@@ -58,7 +58,7 @@ setup(
             'example-robot-data',
             'colcon-common-extensions',
         ],
-        'sim': ['mujoco'],
+        'sim': ['mujoco', 'pillow'],
     },
     zip_safe=True,
     maintainer='bcr_hop_planner maintainers',

@@ -149,11 +149,17 @@ def _check_reach(start: StartState, goal: HopGoal, params: HopParams) -> None:
             amount=change - params.max_ground_change)
     foot_gap = abs(float(start.left_foot.position_in_world[2]
                          - start.right_foot.position_in_world[2]))
-    if foot_gap > 1e-6:
+    if foot_gap > TAKEOFF_GROUND_TOLERANCE:
         raise InfeasibleGoal(
-            f'the two take-off soles must be on one ground level, got z='
-            f'{start.left_foot.position_in_world[2]} and {start.right_foot.position_in_world[2]}',
-            condition='takeoff_ground', amount=foot_gap)
+            f'the two take-off soles must be on one ground level (within '
+            f'{TAKEOFF_GROUND_TOLERANCE} m), got z={start.left_foot.position_in_world[2]} and '
+            f'{start.right_foot.position_in_world[2]}',
+            condition='takeoff_ground', amount=foot_gap - TAKEOFF_GROUND_TOLERANCE)
+
+
+# Measured soles (an estimator, a simulator) never sit at exactly one height; within this the
+# take-off ground is their mean (StartState.ground_height) [m].
+TAKEOFF_GROUND_TOLERANCE = 0.005
 
 
 class HopPlan:

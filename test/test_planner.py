@@ -410,3 +410,19 @@ def test_a_plan_depends_only_on_its_inputs_not_on_earlier_plans():
     assert again.report == first.report
     assert np.array_equal(again.sample(0.37).com_position_in_world,
                           first.sample(0.37).com_position_in_world)
+
+
+def test_measured_soles_a_fraction_of_a_mm_apart_in_height_plan_from_their_mean_ground():
+    from bcr_hop_planner.config import ComState, FootPose, StartState
+    from bcr_hop_planner.planner import TAKEOFF_GROUND_TOLERANCE
+
+    base = standing_start()
+    left = FootPose(base.left_foot.position_in_world + [0.0, 0.0, 2.7e-5], 0.0)
+    start = StartState(ComState(base.com.position_in_world), left, base.right_foot)
+    plan = plan_hop(start, HopGoal(np.array([0.03, 0.0]), ground_height=1.35e-5))
+    assert abs(plan.report.end_error_corrected[0]) < 0.002
+    high = FootPose(base.left_foot.position_in_world + [0.0, 0.0, 2 * TAKEOFF_GROUND_TOLERANCE],
+                    0.0)
+    with pytest.raises(InfeasibleGoal, match='one ground level'):
+        plan_hop(StartState(ComState(base.com.position_in_world), high, base.right_foot),
+                 HopGoal(np.array([0.03, 0.0])))
