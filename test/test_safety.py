@@ -243,11 +243,8 @@ def test_the_golden_demo_bag_has_finite_positions_inside_the_limits():
     assert not [v for v in check.violations if v.kind in ('nan', 'position', 'format')]
 
 
-@pytest.mark.xfail(strict=True, reason='the recorded demo (golden bag) exceeds the URDF '
-                   'velocity limits (r_shoulder_pitch at 80 rad/s vs 10 rad/s at t=0.82 s): '
-                   'the node publishes the IK output unlimited (fix: OutputLimiter in the '
-                   'controller, then regenerate the golden bag)')
 def test_the_golden_demo_bag_respects_the_velocity_limits():
+    """The demo records the node with its defaults (limit_output on since 4d02e25)."""
     messages, stamps = golden_joint_states()
     check = check_joint_states(ROBOT, stamps, [list(m.name) for m in messages],
                                [m.position for m in messages], [m.velocity for m in messages])
