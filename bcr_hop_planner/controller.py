@@ -350,6 +350,7 @@ class HopController:
         self._idle_t0: Optional[float] = None
         self._q = q0
         self._q.setflags(write=False)
+        self._ik_q = q0  # the IK's own state (differs from _q only when the limiter acted)
         self._nv = int(robot.nv)
         self._last_t = -math.inf
         self._last_plan_t = float('nan')
@@ -605,6 +606,7 @@ class HopController:
                 return
             q0.setflags(write=False)
             self.robot, self._ik, self._q, self._nv = robot, solver, q0, int(robot.nv)
+            self._ik_q = q0
             self._limiter = _limiter(robot) if self.settings.limit_output else None
             self._last_safe_sample = None
 
@@ -715,7 +717,10 @@ class HopController:
                rejections: list[Rejection]) -> TickOutput:
         began = time.perf_counter()
         try:
-            result = self._ik.solve(self._q, sample, self.settings.dt)
+            # The IK tracks the plan from its own previous solution; the limiter then moves the
+            # published command towards it within the limits (a lagging command never becomes
+            # the IK's start, which would make it iterate to its maximum every tick).
+            result = self._ik.solve(self._ik_q, sample, self.settings.dt)
             q = np.array(result.q, dtype=float)
             v = np.array(result.v, dtype=float)
             if q.shape != self._q.shape or v.shape != (self._nv,):
@@ -723,8 +728,10 @@ class HopController:
                                f'expected {self._q.shape} and {(self._nv,)}')
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
                 raise BcrError('IK returned a non-finite configuration')
+            q_ik = q
             limit_message = ''
             if self._limiter is not None:
+                # v: of the published step (from the published q, not from the IK's)
                 q, report = self._limiter.limit(self._q, q, self.settings.dt)
                 q, v = np.array(q, dtype=float), np.array(report.velocity, dtype=float)
                 limit_message = report.message
@@ -738,6 +745,8 @@ class HopController:
         q.setflags(write=False)
         v.setflags(write=False)
         self._q = q
+        q_ik.setflags(write=False)
+        self._ik_q = q_ik
         self._last_safe_sample = sample
         residuals = dict(getattr(result, 'residuals', {}) or {})
         tracked = [float(residuals[key]) for key in ('com', 'left_sole', 'right_sole')

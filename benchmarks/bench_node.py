@@ -46,7 +46,7 @@ def _pct(values: np.ndarray, p: float) -> float:
 
 
 def run_rate(rate: int, seconds: float, warmup: float, domain: int,
-             realtime_priority: int = 0) -> dict[str, float]:
+             realtime_priority: int = 0, params: tuple[str, ...] = ()) -> dict[str, float]:
     """Run the node at ``rate`` Hz while hopping; return the measured numbers."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -67,10 +67,12 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int,
                '-p', f'control_rate_hz:={rate}', '-p', f'timing_log_path:={log.name}',
                '-p', f'goal_queue_size:={hops + 4}', '-p', 'com_state_timeout_s:=0.1',
                '-p', f'realtime_priority:={realtime_priority}']
+    for param in params:
+        command += ['-p', param]
     process = subprocess.Popen(command, env=_environment(domain), stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
     context = rclpy.Context()
-    rclpy.init(context=context)
+    rclpy.init(args=[], context=context)  # not sys.argv (our --param would look like a remap)
     node = rclpy.create_node('bench_node_driver', context=context)
     arrivals: list[float] = []
     diagnostics: list[dict[str, str]] = []
@@ -165,6 +167,8 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--warmup', type=float, default=2.0)
     parser.add_argument('--markdown', action='store_true', help='also print a markdown table')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='extra node parameter (repeatable), e.g. plan_ahead_s:=0.0')
     parser.add_argument('--realtime-priority', type=int, nargs='+', default=[0],
                         help='SCHED_FIFO priorities of the control thread to run (0 = off)')
     args = parser.parse_args()
@@ -174,7 +178,7 @@ def main() -> int:
     print(f'planner_node benchmark: {os.cpu_count()} CPUs, ROS_DOMAIN_ID={domain}, '
           f'{args.seconds} s measured after {args.warmup} s warm-up, hopping continuously; '
           f'load average before: {os.getloadavg()[0]:.2f}')
-    results = [run_rate(rate, args.seconds, args.warmup, domain, priority)
+    results = [run_rate(rate, args.seconds, args.warmup, domain, priority, tuple(args.param))
                for priority in args.realtime_priority for rate in args.rates]
     keys = list(results[0])
     width = max(len(key) for key in keys)

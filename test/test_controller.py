@@ -416,3 +416,25 @@ def test_a_threaded_plan_runner_gives_bit_identical_outputs(robot):
     assert sum(out.new_plan for out in outputs[0]) == 2
     for a, b in zip(*outputs):
         assert a.q.tobytes() == b.q.tobytes() and a.v.tobytes() == b.v.tobytes()
+
+
+def test_the_limiter_filters_the_published_command_and_never_becomes_the_iks_start(robot):
+    from bcr_hop_planner.safety import check_joint_states
+    dt = 0.002
+    runs = []
+    for limit_output in (False, True):
+        controller = HopController(robot, settings=ControllerSettings(
+            1 / dt, limit_output=limit_output))
+        controller.push_goals([goal(0.04), goal(0.0)])
+        runs.append([controller.step(k * dt) for k in range(520)])
+    raw, limited = runs
+    # the IK tracks the plan from its own previous solution: the same work with or without it
+    assert [o.ik_iterations for o in raw] == [o.ik_iterations for o in limited]
+    assert [o.ik_residual for o in raw] == [o.ik_residual for o in limited]
+    assert any(o.limit_message for o in limited)
+    check = check_joint_states(robot, [o.t for o in limited], robot.joint_names,
+                               [o.joint_positions for o in limited],
+                               [o.joint_velocities for o in limited])
+    assert check.ok, check.summary()
+    # the published command catches up with the IK once the motion is slow again
+    np.testing.assert_allclose(limited[-1].q, raw[-1].q, atol=1e-6)

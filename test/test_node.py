@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -306,3 +307,70 @@ def test_an_input_stamped_by_another_clock_is_applied_at_once(context):
         assert run.node.controller._hop_index == 1  # the hop started plan_ahead_s later
     finally:
         run.close()
+
+
+def test_output_safety_is_on_by_default_and_can_be_switched_off(context):
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('use_sim_time', value=True)])
+    try:
+        assert node.config.settings.limit_output and node.controller._limiter is not None
+    finally:
+        node.destroy_node()
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('limit_output', value=False)])
+    try:
+        assert node.controller._limiter is None
+    finally:
+        node.destroy_node()
+
+
+def test_the_gated_plan_worker_parks_while_held_and_waiting_for_it_opens_the_gate():
+    from bcr_hop_planner.node import _GatedFuture, PlanWorker
+    worker = PlanWorker(gated=True)
+    steps: list[int] = []
+    started = threading.Event()
+
+    def job():
+        started.set()
+        for i in range(200):
+            steps.append(i)
+            time.sleep(0.0005)
+        return 'done'
+
+    try:
+        worker.hold()
+        future = _GatedFuture(worker.submit(job), worker)
+        time.sleep(0.05)
+        assert len(steps) <= 1  # parked at its first call
+        worker.release()
+        assert started.wait(TIMEOUT_S)
+        worker.hold()
+        time.sleep(0.02)
+        parked_at = len(steps)
+        time.sleep(0.05)
+        assert len(steps) <= parked_at + 1 and parked_at < 200
+        assert future.result() == 'done' and len(steps) == 200  # result() opened the gate
+    finally:
+        worker.close()
+
+
+def test_in_wall_clock_mode_the_gated_plan_worker_plans_the_hops(context):
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('control_rate_hz', value=200), Parameter('plan_ahead_s', value=0.05)])
+    try:
+        runs = []
+        submit = node._worker.submit
+        node._worker.submit = lambda job: runs.append(threading.current_thread().name) or \
+            submit(job)
+        with node._lock:
+            node.controller.push_goals([rm.goal_from_pose(p) for p in rm.goal_poses(
+                [(0.03, 0.0, 0.0), (0.0, 0.0, 0.0)])])
+        deadline = time.monotonic() + TIMEOUT_S
+        while node.controller.hops_completed < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert node.controller.hops_completed == 2
+        assert sum(node.controller.rejection_counts.values()) == 0
+        assert runs == ['bcr_control', 'bcr_control']  # launched by the control thread
+        assert node._trajectories is None or node._trajectories[0].shape == (60, 3)
+    finally:
+        node.destroy_node()
