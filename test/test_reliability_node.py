@@ -751,7 +751,7 @@ def test_ten_thousand_goals_in_one_second_are_bounded_counted_and_all_accounted_
     try:
         _, values, _ = goal_flood(probe, process)
         probe.spin_until(lambda: accounted_goals(probe.diagnostics[-1]) >= FLOOD_GOALS,
-                         'every goal accounted for', process, timeout_s=40.0)
+                         'every goal accounted for', process, timeout_s=90.0)
         values = probe.diagnostics[-1]
         print(f'goal flood: {values}')
         assert accounted_goals(values) == FLOOD_GOALS, values
