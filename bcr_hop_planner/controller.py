@@ -447,8 +447,7 @@ class HopController:
     # ------------------------------------------------------------------ state
     @property
     def queue_length(self) -> int:
-        """Goals waiting, a launched hop included (not the hop in flight nor inputs not yet
-        taken in)."""
+        """Goals waiting, a launched hop included (not the hop in flight nor inputs not in)."""
         return len(self._queue) + (self._next is not None)
 
     @property
@@ -661,7 +660,8 @@ class HopController:
         try:
             future = self._plan_runner(job)
         except Exception as exn:  # noqa: BLE001 - e.g. the worker pool is shut down
-            future = _Done(lambda: (None, exn, 0.0))
+            failure = (None, exn, 0.0)
+            future = _Done(lambda: failure)
         self._next = _NextHop(goal, source, None if plan is not None else t + ahead, future)
 
     def _start_next_hop(self, t: float, rejections: list[Rejection],
