@@ -374,3 +374,23 @@ def test_in_wall_clock_mode_the_gated_plan_worker_plans_the_hops(context):
         assert node._trajectories is None or node._trajectories[0].shape == (60, 3)
     finally:
         node.destroy_node()
+
+
+def test_no_published_command_float_is_nan_or_inf_while_hopping(context):
+    run = Lockstep(context)
+    try:
+        poses = rm.goal_poses([(0.04, 0.0, 0.0), (0.0, 0.02, -0.2)])
+        run.send(run.goals, PoseArray(header=rm.header(0, 'world'), poses=poses), 'hop_goals')
+        run.step(int(2 * HopParams().T * RATE_HZ) + 5)
+        assert run.node.controller.hops_completed == 2
+        for msg in run.joint_states:
+            assert np.all(np.isfinite(msg.position)) and np.all(np.isfinite(msg.velocity))
+        assert all(np.all(np.isfinite([m.point.x, m.point.y, m.point.z])) for m in run.com)
+        for array in run.markers:
+            for marker in array.markers:
+                p = marker.pose.position
+                values = [p.x, p.y, p.z, marker.scale.x] + [
+                    c for q in marker.points for c in (q.x, q.y, q.z)]
+                assert np.all(np.isfinite(values)), marker.ns
+    finally:
+        run.close()
