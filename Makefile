@@ -13,7 +13,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: demo test install bench lint clean
+.PHONY: demo test install bench lint golden readme clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,17 @@ bench: install
 	$(BIN)/python benchmarks/bench_plan.py
 	$(BIN)/python benchmarks/bench_ik.py
 	$(BIN)/python benchmarks/bench_node.py
+
+# Re-record the golden bag after an intended change of the node's outputs (test/data/golden/README.md).
+golden: install
+	rm -rf /tmp/bcr_golden
+	$(BIN)/bcr-hop demo --out /tmp/bcr_golden --sequence "0.04,0,0;0.04,0.03,0.3" \
+		--first-batch 1 --diagnostics-rate file --no-plots --quiet
+	rm -rf test/data/golden/demo_bag && cp -r /tmp/bcr_golden/bag test/data/golden/demo_bag
+	cp /tmp/bcr_golden/table.txt test/data/golden/table.txt
+
+readme:
+	$(PYTHON) tools/build_readme.py
 
 lint: install
 	$(BIN)/ruff check bcr_hop_planner test benchmarks
