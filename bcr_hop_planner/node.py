@@ -429,7 +429,8 @@ class HopPlannerNode(Node):
         self.pub_joint_states.publish(self._raw_joint_state.encode(
             stamp_ns, out.joint_positions, out.joint_velocities))
         self.pub_com.publish(self._raw_point.encode(stamp_ns, sample.com_position_in_world))
-        self.pub_zmp.publish(self._raw_point.encode(stamp_ns, sample.zmp_in_world))
+        if sample.zmp_in_world is not None:  # undefined in flight: nothing is published
+            self.pub_zmp.publish(self._raw_point.encode(stamp_ns, sample.zmp_in_world))
         self.pub_base.publish(self._raw_pose.encode(
             stamp_ns, out.base_position_in_world, out.base_quaternion_in_world))
         if out.plan is not self._trajectory_plan:

@@ -6,8 +6,9 @@ recorded configuration (``/base_pose`` + ``/joint_states``) is put through the f
 kinematics: sole poses, whole-body COM, trunk attitude and (with the velocity from finite
 differences of consecutive configurations) the centroidal angular momentum.
 
-Hops are found from the plan itself: the planned ZMP (``/zmp_reference``) is NaN exactly in
-flight, so each run of NaN ticks is one flight; hop ``i`` spans
+Hops are found from the plan itself: the node publishes the planned ZMP (``/zmp_reference``)
+in support only, so the ticks without one (NaN in :class:`Series`) are exactly the flight, and
+each run of them is one flight; hop ``i`` spans
 ``[lift-off - T1, landing + (T - T2))`` with the timing of the recorded parameters.
 
 Plots use matplotlib's Agg canvas through :class:`matplotlib.figure.Figure` (no pyplot state,
@@ -82,7 +83,7 @@ class Series:
         t: Tick times relative to the first tick [s], (N,).
         stamps_ns: Tick stamps [ns], (N,).
         com_reference: Planned COM [m], (N, 3).
-        zmp_reference: Planned ZMP [m], (N, 3), NaN in flight.
+        zmp_reference: Planned ZMP [m], (N, 3); NaN in flight, where the node publishes none.
         base_position: Floating-base position [m], (N, 3).
         base_rotation: Floating-base attitude, (N, 3, 3).
         joint_positions: Joint positions in ``joint_names`` order [rad], (N, J).
@@ -179,13 +180,17 @@ def series_from_bag(bag: Bag, robot: Any = None) -> Series:
     Raises:
         BagError: A required topic is missing or empty, or joint names do not match the robot.
     """
-    required = ('/joint_states', '/base_pose', '/com_reference', '/zmp_reference')
-    missing = [name for name in required if not bag.count(name)]
+    required = ('/joint_states', '/base_pose', '/com_reference')
+    missing = [name for name in (*required, '/zmp_reference') if not bag.count(name)]
     if missing:
         raise BagError(f'bag {bag.path} has no messages on {missing}')
     by_stamp = {}
     for name in required[1:]:
         by_stamp[name] = {_stamp(m.header): m for m in bag.decoded(name)}
+    # The planned ZMP is published in support only: a tick without one is a flight tick.
+    zmp_by_stamp = {_stamp(m.header): (m.point.x, m.point.y, m.point.z)
+                    for m in bag.decoded('/zmp_reference')}
+    no_zmp = (float('nan'),) * 3
     rows = []
     names: tuple[str, ...] = ()
     for js in bag.decoded('/joint_states'):
@@ -194,7 +199,7 @@ def series_from_bag(bag: Bag, robot: Any = None) -> Series:
             names = tuple(js.name)
             rows.append((stamp, np.asarray(js.position, dtype=float),
                          by_stamp['/base_pose'][stamp], by_stamp['/com_reference'][stamp],
-                         by_stamp['/zmp_reference'][stamp]))
+                         zmp_by_stamp.get(stamp, no_zmp)))
     if not rows:
         raise BagError(f'bag {bag.path}: no tick has all of {list(required)} with one stamp')
     stamps = np.array([row[0] for row in rows], dtype=np.int64)
@@ -205,7 +210,7 @@ def series_from_bag(bag: Bag, robot: Any = None) -> Series:
         r[2].pose.orientation.x, r[2].pose.orientation.y, r[2].pose.orientation.z,
         r[2].pose.orientation.w) for r in rows])
     com = np.array([[r[3].point.x, r[3].point.y, r[3].point.z] for r in rows])
-    zmp = np.array([[r[4].point.x, r[4].point.y, r[4].point.z] for r in rows])
+    zmp = np.array([r[4] for r in rows], dtype=float)
     params, feet = _params_from(recorded_parameters(bag))
     kinematics = _kinematics(robot, names, base_position, base_rotation, joints, stamps)
     if kinematics is None:

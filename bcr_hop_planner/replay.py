@@ -55,8 +55,8 @@ from bcr_hop_planner.recorder import message_class, Recorder
 
 NS_PER_S = 1_000_000_000
 # Outputs the node publishes at every tick (the driver waits for all of them).
-PER_TICK_OUTPUTS = ('/joint_states', '/com_reference', '/zmp_reference', '/base_pose',
-                    '/zmp_markers')
+# /zmp_reference is not among them: it is published in support only (undefined in flight).
+PER_TICK_OUTPUTS = ('/joint_states', '/com_reference', '/base_pose', '/zmp_markers')
 
 
 def tick_stamp_ns(t0_ns: int, k: int, rate_hz: int) -> int:

@@ -44,11 +44,13 @@ class Lockstep:
         self.driver = rclpy.create_node('lockstep_driver', context=context)
         self.joint_states: list[JointState] = []
         self.com: list[PointStamped] = []
+        self.zmp: list[PointStamped] = []
         self.markers: list[MarkerArray] = []
         self.diagnostics: list[DiagnosticArray] = []
         d = self.driver
         d.create_subscription(JointState, 'joint_states', self.joint_states.append, 1000)
         d.create_subscription(PointStamped, 'com_reference', self.com.append, 1000)
+        d.create_subscription(PointStamped, 'zmp_reference', self.zmp.append, 1000)
         d.create_subscription(MarkerArray, 'zmp_markers', self.markers.append, 1000)
         d.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 100)
         self.clock = d.create_publisher(Clock, '/clock', 10)
@@ -386,6 +388,9 @@ def test_no_published_command_float_is_nan_or_inf_while_hopping(context):
         for msg in run.joint_states:
             assert np.all(np.isfinite(msg.position)) and np.all(np.isfinite(msg.velocity))
         assert all(np.all(np.isfinite([m.point.x, m.point.y, m.point.z])) for m in run.com)
+        # The ZMP is published in support only (undefined in flight), and never as NaN.
+        assert 0 < len(run.zmp) < len(run.com)
+        assert all(np.all(np.isfinite([m.point.x, m.point.y, m.point.z])) for m in run.zmp)
         for array in run.markers:
             for marker in array.markers:
                 p = marker.pose.position

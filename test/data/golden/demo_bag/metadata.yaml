@@ -24,11 +24,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 1300000000
-    message_count: 3532
+    message_count: 3433
     path: bag.mcap
     starting_time:
       nanoseconds_since_epoch: 1000000000
-  message_count: 3532
+  message_count: 3433
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
@@ -174,7 +174,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PointStamped
       type_description_hash: 
         RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897
-  - message_count: 651
+  - message_count: 552
     topic_metadata:
       name: /zmp_reference
       offered_qos_profiles:
