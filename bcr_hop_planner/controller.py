@@ -597,16 +597,17 @@ class HopController:
         if self._pending_robot is not None:
             robot = self._pending_robot
             self._pending_robot = None
-            try:
+            try:  # build everything the new model needs before adopting any of it
                 solver = self._ik_module.WeightedIk(robot, self._ik_weights)
                 q0 = np.array(robot.standing_configuration(self._reference), dtype=float)
+                limiter = _limiter(robot) if self.settings.limit_output else None
             except BcrError as exn:
                 errors.append(f'new robot model not adopted: {exn}')
                 return
             q0.setflags(write=False)
             self.robot, self._ik, self._q, self._nv = robot, solver, q0, int(robot.nv)
             self._ik_q = q0
-            self._limiter = _limiter(robot) if self.settings.limit_output else None
+            self._limiter = limiter
             self._last_safe_sample = None
 
     def _planning_start(self, t: float) -> tuple[StartState, str]:

@@ -353,10 +353,11 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     quat = np.array([x, y, z, w], dtype=float)
     if not np.all(np.isfinite(quat)):
         raise ConfigError(f'goal orientation must be finite, got {quat.tolist()}')
-    norm = float(np.linalg.norm(quat))
-    if norm < 1e-6:
+    largest = float(np.max(np.abs(quat)))
+    if largest < 1e-6:
         raise ConfigError(f'goal orientation quaternion is zero: {quat.tolist()}')
-    x, y, z, w = quat / norm
+    quat = quat / largest  # scale first: the norm of huge finite components would overflow
+    x, y, z, w = quat / float(np.linalg.norm(quat))
     # z axis of the rotated frame: its angle from the world z is the tilt
     cos_tilt = 1.0 - 2.0 * (x * x + y * y)
     tilt = math.acos(max(-1.0, min(1.0, cos_tilt)))

@@ -12,7 +12,7 @@ import textwrap
 CORE = ['config', 'sample', 'exceptions', 'planner', 'vertical', 'horizontal', 'rkg', 'feet',
         'cli', 'commands.plan']
 ROOT = Path(__file__).resolve().parents[1]
-OPTIONAL = ['robot_model', 'ik', 'wholebody', 'controller', 'bag']
+OPTIONAL = ['robot_model', 'ik', 'wholebody', 'controller', 'bag', 'safety', 'plots']
 
 SCRIPT = textwrap.dedent("""
     import importlib, io, json, sys, contextlib

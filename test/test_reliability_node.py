@@ -222,12 +222,6 @@ def test_non_finite_goals_are_rejected_counted_and_the_node_goes_on(run):
     run.assert_outputs_safe()
 
 
-@pytest.mark.xfail(strict=True, reason='ros_messages.yaw_from_quaternion normalizes with '
-                   'np.linalg.norm, which overflows for huge finite components (RuntimeWarning): '
-                   'the quaternion becomes zeros/inf and (1e308, 1e308, 0, 0), a pose upside '
-                   'down, is accepted as a flat landing with yaw 0, (0, 0, 1e308, 1e308) (yaw '
-                   'pi/2) as yaw 0 (fix: divide by max(abs(q)) before the norm, or reject '
-                   'components beyond e.g. 1e6)')
 @pytest.mark.parametrize('quaternion, yaw', [((1e308, 1e308, 0.0, 0.0), None),
                                              ((0.0, 0.0, 1e308, 1e308), math.pi / 2),
                                              ((0.0, 0.0, 1e200, 1e200), math.pi / 2)])

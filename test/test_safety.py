@@ -251,12 +251,6 @@ def test_the_golden_demo_bag_respects_the_velocity_limits():
     assert check.ok, check.summary()
 
 
-@pytest.mark.xfail(strict=True, reason='HopController._adopt_pending_model builds the '
-                   'OutputLimiter after it has assigned the new robot: a robot_description '
-                   'with a zero velocity limit (UnsafeOutputError) and another joint count is '
-                   'adopted with the old limiter, and every later tick faults ("q_prev must be '
-                   '27 finite numbers") for ever (fix: build the limiter inside the try, '
-                   'before assigning, and refuse the model: "new robot model not adopted")')
 def test_a_robot_the_limiter_refuses_is_not_adopted_and_the_controller_goes_on():
     import re
     from bcr_hop_planner.robot_model import default_urdf_path, load_robot
