@@ -52,6 +52,7 @@ setup(
         ],
         'test': [
             'pytest',
+            'wheel',  # the install-layout test builds a wheel without build isolation
             'hypothesis',
             'ruff',
             'pin-pink',

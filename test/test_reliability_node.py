@@ -764,7 +764,8 @@ def test_ten_thousand_goals_in_one_second_are_bounded_counted_and_all_accounted_
 
 
 @pytest.mark.ros
-@pytest.mark.xfail(strict=True, reason='a goal flood stalls the control loop: while 10,000 goals '
+# Not strict: the outcome depends on the machine's load (passes when the 2 cores are quiet).
+@pytest.mark.xfail(strict=False, reason='a goal flood stalls the control loop: while 10,000 goals '
                    'sent in 1 s are taken in (~10 s), thousands of ticks are skipped and '
                    '/diagnostics stops for seconds (each goal is a Python callback in the '
                    'executor thread holding the GIL, and every queue_full rejection is logged '
@@ -790,7 +791,8 @@ COM_FLOOD_ROUNDS = 4
 
 
 @pytest.mark.ros
-@pytest.mark.xfail(strict=True, reason='com_state at 10 kHz makes ticks late: at 500 Hz while '
+# Not strict: the outcome depends on the machine's load (passes when the 2 cores are quiet).
+@pytest.mark.xfail(strict=False, reason='com_state at 10 kHz makes ticks late: at 500 Hz while '
                    'hopping, 2.8 % late with the flood vs 1.0 % with the same sender on an '
                    'unsubscribed topic (quiet machine; 11 % vs 2 % under load; 60 % before '
                    'd1de27c): each sample still costs the node Python time under the GIL the '
