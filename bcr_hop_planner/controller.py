@@ -85,7 +85,8 @@ class ControllerSettings:
         goal_queue_size: Maximum number of queued goals [-], >= 1.
         recent_rejections_kept: How many recent rejections are remembered [-], >= 1.
         limit_output: Pass every IK output through :class:`bcr_hop_planner.safety.
-            OutputLimiter` (URDF velocity and position limits, NaN hold) before it is used.
+            OutputLimiter` (URDF velocity and position limits, NaN hold) before it is used;
+            on by default (switch it off only to study the raw IK output).
         com_state_max_deviation_m: A COM estimate farther than this from the COM reference of
             the tick that takes it in is implausible and ignored (counted in
             :attr:`HopController.com_estimates_rejected`) [m], > 0.
@@ -97,7 +98,7 @@ class ControllerSettings:
     com_state_timeout_s: float = 0.1
     goal_queue_size: int = 16
     recent_rejections_kept: int = 10
-    limit_output: bool = False
+    limit_output: bool = True
     com_state_max_deviation_m: float = 0.15
     plan_ahead_s: float = 0.0
 

@@ -216,10 +216,6 @@ def test_the_controller_with_limit_output_publishes_the_demo_hops_within_every_l
     np.testing.assert_allclose(final[:2], [0.04, 0.03], atol=2e-3)  # and the hop still lands
 
 
-@pytest.mark.xfail(strict=True, reason='with limit_output=False (the default) the controller '
-                   'publishes the IK output unlimited: the '
-                   'turning hop asks the shoulders for up to 8x their URDF velocity limit '
-                   '(fix: OutputLimiter in HopController._track)')
 def test_the_controller_output_of_the_demo_hops_respects_the_velocity_limits():
     outputs = run_turning_hops()
     check = check_joint_states(ROBOT, [o.t for o in outputs], ROBOT.joint_names,
