@@ -29,6 +29,8 @@ import argparse
 import dataclasses
 import importlib.metadata
 import math
+import os
+import sys
 import time
 import warnings
 
@@ -38,19 +40,12 @@ import pinocchio as pin
 from bcr_hop_planner.config import FootGeometry, HopGoal, HopParams, standing_start
 from bcr_hop_planner.ik import IkWeights, WeightedIk
 from bcr_hop_planner.planner import plan_hop, standing_sample
-from bcr_hop_planner.robot_model import default_robot, load_robot, RobotConfig
+from bcr_hop_planner.robot_model import default_robot, load_robot
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'test'))
+from fixtures import TALOS_CONFIG, talos_urdf_path  # noqa: E402 (the tests' named robots)
 
 DT = 0.002
-TALOS_CONFIG = RobotConfig(left_sole_frame='left_sole_link', right_sole_frame='right_sole_link',
-                           trunk_frame='torso_2_link', characteristic_length=1.75)
-
-
-def talos_urdf_path() -> str:
-    dist = importlib.metadata.distribution('example-robot-data')
-    for file in dist.files or ():
-        if str(file).endswith('talos_data/robots/talos_reduced.urdf'):
-            return str(dist.locate_file(file))
-    raise FileNotFoundError('talos_reduced.urdf not in the example-robot-data wheel')
 
 
 def paper_samples():

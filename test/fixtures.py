@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import importlib.metadata
 import math
 
 import numpy as np
 
 from bcr_hop_planner.config import ComState, FootGeometry, HopGoal, StartState, standing_start
+from bcr_hop_planner.robot_model import RobotConfig
 
 FEET = FootGeometry()
 
@@ -98,3 +100,19 @@ def scenario(name: str) -> Scenario:
         if item.name == name:
             return item
     raise KeyError(name)
+
+
+# The second humanoid of the model and IK tests and of benchmarks/bench_ik.py: Talos from the
+# example-robot-data wheel (offline), loaded with no code change, only this configuration.
+TALOS_CONFIG = RobotConfig(left_sole_frame='left_sole_link', right_sole_frame='right_sole_link',
+                           trunk_frame='torso_2_link', characteristic_length=1.75)
+TALOS_FEET = FootGeometry(length=0.20, width=0.10, half_separation=0.085)
+
+
+def talos_urdf_path() -> str:
+    """Locate talos_reduced.urdf inside the installed example-robot-data wheel (no network)."""
+    dist = importlib.metadata.distribution('example-robot-data')
+    for file in dist.files or ():
+        if str(file).endswith('talos_data/robots/talos_reduced.urdf'):
+            return str(dist.locate_file(file))
+    raise FileNotFoundError('talos_reduced.urdf not found in the example-robot-data wheel')

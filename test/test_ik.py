@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.metadata
 import math
 
+from fixtures import TALOS_CONFIG, talos_urdf_path
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -14,21 +14,10 @@ from bcr_hop_planner.config import FootGeometry, HopGoal, HopParams, standing_st
 from bcr_hop_planner.exceptions import IkError
 from bcr_hop_planner.ik import IkResult, IkWeights, WeightedIk
 from bcr_hop_planner.planner import plan_hop, standing_sample
-from bcr_hop_planner.robot_model import default_robot, load_robot, RobotConfig, RobotModel
+from bcr_hop_planner.robot_model import default_robot, load_robot, RobotModel
 from bcr_hop_planner.sample import PlanSample
 
 DT = 0.002
-TALOS_CONFIG = RobotConfig(left_sole_frame='left_sole_link', right_sole_frame='right_sole_link',
-                           trunk_frame='torso_2_link', characteristic_length=1.75)
-
-
-def talos_urdf_path() -> str:
-    """Locate talos_reduced.urdf inside the installed example-robot-data wheel (no network)."""
-    dist = importlib.metadata.distribution('example-robot-data')
-    for file in dist.files or ():
-        if str(file).endswith('talos_data/robots/talos_reduced.urdf'):
-            return str(dist.locate_file(file))
-    raise FileNotFoundError('talos_reduced.urdf not found in the example-robot-data wheel')
 
 
 @pytest.fixture(scope='module')

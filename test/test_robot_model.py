@@ -8,6 +8,7 @@ import os
 import sys
 import xml.etree.ElementTree as ElementTree
 
+from fixtures import TALOS_CONFIG, TALOS_FEET, talos_urdf_path
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -19,18 +20,6 @@ from bcr_hop_planner.robot_model import (
 
 LEG_JOINTS = ('hip_yaw', 'hip_roll', 'hip_pitch', 'knee', 'ankle_pitch', 'ankle_roll')
 ARM_JOINTS = ('shoulder_pitch', 'shoulder_roll', 'arm_yaw', 'elbow')
-TALOS_CONFIG = RobotConfig(left_sole_frame='left_sole_link', right_sole_frame='right_sole_link',
-                           trunk_frame='torso_2_link', characteristic_length=1.75)
-TALOS_FEET = FootGeometry(length=0.20, width=0.10, half_separation=0.085)
-
-
-def talos_urdf_path() -> str:
-    """Locate talos_reduced.urdf inside the installed example-robot-data wheel (no network)."""
-    dist = importlib.metadata.distribution('example-robot-data')
-    for file in dist.files or ():
-        if str(file).endswith('talos_data/robots/talos_reduced.urdf'):
-            return str(dist.locate_file(file))
-    raise FileNotFoundError('talos_reduced.urdf not found in the example-robot-data wheel')
 
 
 @pytest.fixture(scope='module')
