@@ -5,20 +5,20 @@ from __future__ import annotations
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
+from lockstep import DT_NS, Lockstep, RATE_HZ, TIMEOUT_S
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import Marker
 
 from bcr_hop_planner import ros_messages as rm
 from bcr_hop_planner import ros_params as rm_params
@@ -27,76 +27,8 @@ from bcr_hop_planner.exceptions import BcrError
 from bcr_hop_planner.node import HopPlannerNode
 from bcr_hop_planner.robot_model import default_robot, default_urdf_path
 
-RATE_HZ = 100
-DT_NS = 1_000_000_000 // RATE_HZ
 T0_NS = 5_000_000_000
-TIMEOUT_S = 10.0
 AHEAD_TICKS = round(rm_params.SPECS_BY_NAME['plan_ahead_s'].default * RATE_HZ)  # >= 1
-
-
-class Lockstep:
-    """Drives a node in sim time: /clock in steps of dt, waits for each tick's joint_states."""
-
-    def __init__(self, context, overrides=()):
-        self.node = HopPlannerNode(context=context, parameter_overrides=[
-            Parameter('use_sim_time', value=True), Parameter('control_rate_hz', value=RATE_HZ),
-            *overrides])
-        self.driver = rclpy.create_node('lockstep_driver', context=context)
-        self.joint_states: list[JointState] = []
-        self.com: list[PointStamped] = []
-        self.zmp: list[PointStamped] = []
-        self.markers: list[MarkerArray] = []
-        self.diagnostics: list[DiagnosticArray] = []
-        d = self.driver
-        d.create_subscription(JointState, 'joint_states', self.joint_states.append, 1000)
-        d.create_subscription(PointStamped, 'com_reference', self.com.append, 1000)
-        d.create_subscription(PointStamped, 'zmp_reference', self.zmp.append, 1000)
-        d.create_subscription(MarkerArray, 'zmp_markers', self.markers.append, 1000)
-        d.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 100)
-        self.clock = d.create_publisher(Clock, '/clock', 10)
-        self.goal = d.create_publisher(PoseStamped, 'hop_goal', 10)
-        self.goals = d.create_publisher(PoseArray, 'hop_goals', 10)
-        self.com_state = d.create_publisher(Odometry, 'com_state', 10)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(d)
-        self.now_ns = T0_NS
-        self.spin_until(lambda: self.clock.get_subscription_count() > 0
-                        and self.goal.get_subscription_count() > 0
-                        and self.goals.get_subscription_count() > 0
-                        and self.com_state.get_subscription_count() > 0
-                        and d.count_publishers('joint_states') > 0)
-        self.publish_clock()  # t0: tick 0
-
-    def spin_until(self, condition, timeout_s: float = TIMEOUT_S) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            assert time.monotonic() < deadline, 'timed out waiting in lockstep'
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def publish_clock(self) -> None:
-        self.clock.publish(Clock(clock=rm.time_from_ns(self.now_ns)))
-        self.spin_until(lambda: self.joint_states
-                        and rm.ns_from_time(self.joint_states[-1].header.stamp) == self.now_ns)
-
-    def step(self, ticks: int) -> None:
-        for _ in range(ticks):
-            self.now_ns += DT_NS
-            self.publish_clock()
-
-    def send(self, publisher, msg, topic: str) -> None:
-        before = self.node.received_counts[topic]
-        publisher.publish(msg)
-        self.spin_until(lambda: self.node.received_counts[topic] > before)
-
-    def last_diagnostics(self) -> tuple[int, dict[str, str]]:
-        status = self.diagnostics[-1].status[0]
-        return status.level, {kv.key: kv.value for kv in status.values}
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.driver.destroy_node()
 
 
 @pytest.fixture()

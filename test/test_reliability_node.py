@@ -20,17 +20,18 @@ import signal
 import subprocess
 import tempfile
 import time
-from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
+import lockstep
+from lockstep import DT_NS, RATE_HZ
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -38,76 +39,22 @@ from std_msgs.msg import String
 
 from bcr_hop_planner import ros_messages as rm
 from bcr_hop_planner.config import HopParams
-from bcr_hop_planner.node import HopPlannerNode
 from bcr_hop_planner.robot_model import default_robot, default_urdf_path
 from bcr_hop_planner.safety import check_joint_states
 
-RATE_HZ = 100
-DT_NS = 1_000_000_000 // RATE_HZ
 T0_NS = 7_000_000_000
-TIMEOUT_S = 10.0
 HOP_TICKS = int(HopParams().T * RATE_HZ) + 10
 ROBOT = default_robot()
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, '.venv', 'bin')
 PARAMS_FILE = os.path.join(ROOT, 'config', 'planner.yaml')
-DESCRIPTION_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             reliability=ReliabilityPolicy.RELIABLE)
 
 
-class Lockstep:
-    """A node in sim time, a driver publishing every input, and everything the node publishes."""
+class Lockstep(lockstep.Lockstep):
+    """The shared harness, plus checks of the node's rate and of its output safety."""
 
     def __init__(self, context, overrides=()):
-        self.node = HopPlannerNode(context=context, parameter_overrides=[
-            Parameter('use_sim_time', value=True), Parameter('control_rate_hz', value=RATE_HZ),
-            *overrides])
-        self.driver = rclpy.create_node('reliability_driver', context=context)
-        self.joint_states: list[JointState] = []
-        self.diagnostics: list[DiagnosticArray] = []
-        d = self.driver
-        d.create_subscription(JointState, 'joint_states', self.joint_states.append, 1000)
-        d.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 100)
-        self.clock = d.create_publisher(Clock, '/clock', 10)
-        self.goal = d.create_publisher(PoseStamped, 'hop_goal', 10)
-        self.goals = d.create_publisher(PoseArray, 'hop_goals', 10)
-        self.com_state = d.create_publisher(Odometry, 'com_state', 10)
-        self.description = d.create_publisher(String, 'robot_description', DESCRIPTION_QOS)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(d)
-        self.now_ns = T0_NS
-        self.spin_until(lambda: all(p.get_subscription_count() > 0 for p in (
-            self.clock, self.goal, self.goals, self.com_state, self.description))
-            and d.count_publishers('joint_states') > 0)
-        self.publish_clock()
-
-    def spin_until(self, condition: Callable[[], bool], timeout_s: float = TIMEOUT_S) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            assert time.monotonic() < deadline, 'timed out: the node stopped answering'
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def publish_clock(self) -> None:
-        self.clock.publish(Clock(clock=rm.time_from_ns(self.now_ns)))
-        self.spin_until(lambda: self.joint_states
-                        and rm.ns_from_time(self.joint_states[-1].header.stamp) == self.now_ns)
-
-    def step(self, ticks: int) -> None:
-        for _ in range(ticks):
-            self.now_ns += DT_NS
-            self.publish_clock()
-
-    def send(self, publisher, msg, topic: str) -> None:
-        before = self.node.received_counts[topic]
-        publisher.publish(msg)
-        self.spin_until(lambda: self.node.received_counts[topic] > before)
-
-    def values(self) -> dict[str, str]:
-        return {kv.key: kv.value for kv in self.diagnostics[-1].status[0].values}
-
-    def level(self) -> int:
-        return self.diagnostics[-1].status[0].level
+        super().__init__(context, overrides, t0_ns=T0_NS, driver_name='reliability_driver')
 
     def assert_kept_its_rate(self) -> None:
         """One joint_states per tick, stamped t0 + k dt, since the start."""
