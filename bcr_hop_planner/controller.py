@@ -359,6 +359,9 @@ class HopController:
         self._last_safe_sample: Optional[PlanSample] = None
         self._plan_runner = _Done if plan_runner is None else plan_runner
         self._next: Optional[_NextHop] = None
+        self._lookahead: deque[_Tracked] = deque()
+        self._lookahead_tools: Optional[tuple] = None
+        self.lookahead_hits = 0
 
     # ------------------------------------------------------------------ inputs
     def push_goal(self, goal: HopGoal, stamp_s: Optional[float] = None) -> None:
@@ -524,11 +527,169 @@ class HopController:
                     new_plan = self._start_next_hop(t, rejections, errors)
             if self._plan is None and self._idle_t0 is None:
                 self._idle_t0 = t
-            sample = self._sample(t)
+            entry = self._take_lookahead(t)
+            sample = entry.sample if entry is not None else self._sample(t)
         except Exception as exn:  # noqa: BLE001 - the controller must never raise
             errors.append(f'{type(exn).__name__}: {exn}')
             return self._fault_output(t, '; '.join(errors), rejections)
-        return self._track(t, sample, new_plan, errors, rejections)
+        return self._track(t, sample, new_plan, errors, rejections, entry)
+
+    # ------------------------------------------------------------------ lookahead
+    @property
+    def lookahead_depth(self) -> int:
+        """Ticks ahead whose tracking is already computed (see :meth:`lookahead_job`)."""
+        return len(self._lookahead)
+
+    def lookahead_job(self, times: Sequence[float]) -> Optional[Callable[..., list]]:
+        """A job that computes, ahead of time, the tracking of the coming ticks at ``times``.
+
+        The IK and the output limiter of a tick depend only on the tick time, the plan (or
+        the standing hold) in effect, and the previous tick's IK and published
+        configurations; inside a hop in flight none of them can change. The job computes that
+        chain for the ticks at ``times`` (those after the last tick already computed, within
+        the hop in flight, the launched next hop once its plan is ready, and the standing hold
+        after them) with its own IK solver and limiter. It reads nothing of the controller
+        when it runs, so it may run in another thread; give its result to
+        :meth:`add_lookahead`. :meth:`step` uses an entry only when all its inputs are the
+        ones the tick would use (identical objects), so the outputs are bit-identical with or
+        without it (the entries left over by a cancel, a robot switch or a failed plan are
+        dropped).
+
+        Args:
+            times: Controller times of the coming ticks, increasing [s].
+
+        Returns:
+            ``job(should_stop=None) -> list`` of entries (``should_stop()`` True ends the job
+            early, after the current tick), or None when there is nothing to compute.
+        """
+        if self._lookahead:
+            tail = self._lookahead[-1]
+            t_last, q_ik, q_pub, segment = tail.t, tail.q_ik, tail.q, tail.key
+        else:
+            t_last, q_ik, q_pub = self._last_t, self._ik_q, self._q
+            segment = self._segment_key()
+        times = [float(t) for t in times if t > t_last]
+        if not times or self._pending_robot is not None:
+            return None
+        segments = self._lookahead_segments(segment)
+        if not segments:
+            return None
+        robot, weights, dt = self.robot, self._ik_weights, self.settings.dt
+        limited = self._limiter is not None
+        tools = self._worker_tools
+
+        def job(should_stop: Optional[Callable[[], bool]] = None) -> list:
+            solver, limiter = tools(robot, weights, limited)
+            entries: list[_Tracked] = []
+            chain_ik, chain_q = q_ik, q_pub
+            index = 0
+            plan, t0, idle_key = segments[0]
+            for t in times:
+                while plan is not None and t - t0 >= plan.duration - TIME_EPSILON_S:
+                    index += 1  # the hop ends at this tick; the next segment starts at it
+                    if index >= len(segments):
+                        return entries
+                    plan, t0, idle_key = segments[index]
+                    t0 = t
+                key = (plan, t0) if plan is not None else idle_key
+                try:
+                    sample = (plan.sample(t - t0) if plan is not None
+                              else _standing(idle_key[1], idle_key[2]))
+                    entry = _compute_tracking(t, key, sample, solver, limiter, robot,
+                                              chain_ik, chain_q, dt)
+                except Exception:  # noqa: BLE001 - the tick itself will compute and report it
+                    break
+                entries.append(entry)
+                chain_ik, chain_q = entry.q_ik, entry.q
+                if should_stop is not None and should_stop():
+                    break
+            return entries
+
+        return job
+
+    def add_lookahead(self, entries: Sequence[Any]) -> int:
+        """Keep the entries of a :meth:`lookahead_job` that continue the chain; return how many.
+
+        Entries for ticks already run are skipped; the rest are kept if the first of them
+        starts from the state the controller (or the last entry kept) is in.
+        """
+        entries = [entry for entry in entries if entry.t > self._last_t]
+        if self._lookahead:
+            entries = [entry for entry in entries if entry.t > self._lookahead[-1].t]
+        if not entries:
+            return 0
+        first = entries[0]
+        if self._lookahead:
+            tail = self._lookahead[-1]
+            chained = _same(first.q_ik_in, tail.q_ik) and _same(first.q_in, tail.q)
+        else:
+            chained = _same(first.q_ik_in, self._ik_q) and _same(first.q_in, self._q)
+        if not chained or first.robot is not self.robot:
+            return 0
+        self._lookahead.extend(entries)
+        return len(entries)
+
+    def _segment_key(self) -> tuple:
+        if self._plan is not None:
+            return (self._plan, self._plan_t0)
+        return (None, self._reference, self.feet)
+
+    def _lookahead_segments(self, key: tuple) -> list:
+        """What the coming ticks track, from the segment ``key`` of the chain's last tick on.
+
+        Returns:
+            ``[(plan, plan_t0, None)]`` for a hop, ``[(None, None, idle_key)]`` for the
+            standing hold; each segment after the first starts at the tick where the one
+            before ends. Empty when the coming ticks are not known.
+        """
+        plan = key[0]
+        if plan is None:  # the standing hold: until a launched hop starts
+            if (self._plan is not None or key[1] is not self._reference
+                    or key[2] is not self.feet or self._pending_feet is not None
+                    or self._next is not None):
+                return []  # a launched hop starts at a tick the lookahead does not know
+            return [(None, None, key)]
+        segments = [(plan, key[1], None)]
+        if plan is self._plan:
+            upcoming = self._next
+            if upcoming is not None:
+                if upcoming.start_t is None and _ready(upcoming.result):
+                    next_plan, exn, _ = upcoming.result.result()
+                    if exn is None and next_plan is not None:
+                        segments.append((next_plan, None, None))
+            elif not self._queue and not self._inputs and self._pending_feet is None:
+                segments.append((None, None, (None, plan.end_start_state, self.feet)))
+        return segments
+
+    def _take_lookahead(self, t: float) -> Optional['_Tracked']:
+        """The precomputed entry of the tick at ``t`` if it is valid (else drop them all)."""
+        ahead = self._lookahead
+        while ahead and ahead[0].t < t:
+            ahead.popleft()
+        if not ahead or ahead[0].t != t:
+            return None
+        entry = ahead[0]
+        key = entry.key
+        if self._plan is not None:
+            valid = key[0] is self._plan and key[1] == self._plan_t0
+        else:
+            valid = key[0] is None and key[1] is self._reference and key[2] is self.feet
+        if (valid and _same(entry.q_ik_in, self._ik_q) and _same(entry.q_in, self._q)
+                and entry.robot is self.robot and entry.dt == self.settings.dt
+                and entry.limited == (self._limiter is not None)):
+            self.lookahead_hits += 1
+            return ahead.popleft()
+        ahead.clear()
+        return None
+
+    def _worker_tools(self, robot: Any, weights: Any, limited: bool) -> tuple:
+        """The lookahead's own IK solver and limiter (only the lookahead thread calls this)."""
+        tools = self._lookahead_tools
+        if tools is None or tools[0] is not robot or tools[1] is not weights:
+            tools = (robot, weights, self._ik_module.WeightedIk(robot, weights),
+                     _limiter(robot))
+            self._lookahead_tools = tools
+        return tools[2], (tools[3] if limited else None)
 
     # ------------------------------------------------------------------ internals
     def _push(self, kind: str, payload: Any, stamp_s: Optional[float]) -> None:
@@ -716,59 +877,37 @@ class HopController:
         return positions, velocities
 
     def _track(self, t: float, sample: PlanSample, new_plan: bool, errors: list[str],
-               rejections: list[Rejection]) -> TickOutput:
-        began = time.perf_counter()
-        try:
-            # The IK tracks the plan from its own previous solution; the limiter then moves the
-            # published command towards it within the limits (a lagging command never becomes
-            # the IK's start, which would make it iterate to its maximum every tick).
-            result = self._ik.solve(self._ik_q, sample, self.settings.dt)
-            q = np.array(result.q, dtype=float)
-            v = np.array(result.v, dtype=float)
-            if q.shape != self._q.shape or v.shape != (self._nv,):
-                raise BcrError(f'IK returned q of shape {q.shape} and v of shape {v.shape}, '
-                               f'expected {self._q.shape} and {(self._nv,)}')
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-                raise BcrError('IK returned a non-finite configuration')
-            q_ik = q
-            limit_message = ''
-            if self._limiter is not None:
-                # v: of the published step (from the published q, not from the IK's)
-                q, report = self._limiter.limit(self._q, q, self.settings.dt)
-                q, v = np.array(q, dtype=float), np.array(report.velocity, dtype=float)
-                limit_message = report.message
-            positions, velocities = self._split(q, v)
-        except Exception as exn:  # noqa: BLE001 - hold the last safe posture
-            ik_s = time.perf_counter() - began
-            errors.append(f'IK failed, holding the last safe posture: '
-                          f'{type(exn).__name__}: {exn}')
-            return self._fault_output(t, '; '.join(errors), rejections, ik_s)
-        ik_s = time.perf_counter() - began
-        q.setflags(write=False)
-        v.setflags(write=False)
+               rejections: list[Rejection], entry: Optional['_Tracked'] = None) -> TickOutput:
+        if entry is None:
+            began = time.perf_counter()
+            try:
+                entry = _compute_tracking(t, None, sample, self._ik, self._limiter, self.robot,
+                                          self._ik_q, self._q, self.settings.dt)
+            except Exception as exn:  # noqa: BLE001 - hold the last safe posture
+                errors.append(f'IK failed, holding the last safe posture: '
+                              f'{type(exn).__name__}: {exn}')
+                return self._fault_output(t, '; '.join(errors), rejections,
+                                          time.perf_counter() - began)
+        q, v = entry.q, entry.v
         self._q = q
-        q_ik.setflags(write=False)
-        self._ik_q = q_ik
+        self._ik_q = entry.q_ik
         self._last_safe_sample = sample
-        residuals = dict(getattr(result, 'residuals', {}) or {})
-        tracked = [float(residuals[key]) for key in ('com', 'left_sole', 'right_sole')
-                   if key in residuals]
-        residual = max(tracked) if tracked else float('nan')
-        zmp_xy = None if sample.zmp_in_world is None else sample.zmp_in_world[:2]
-        margin = zmp_margin(zmp_xy, np.asarray(sample.support_polygon_in_world))
+        result = entry.result
         return TickOutput(
             t=t, mode='hopping' if self._plan is not None else 'idle', phase=sample.phase,
             q=q, v=v, joint_names=tuple(self.robot.joint_names),
-            joint_positions=positions, joint_velocities=velocities,
+            joint_positions=entry.positions, joint_velocities=entry.velocities,
             base_position_in_world=q[0:3].copy(), base_quaternion_in_world=q[3:7].copy(),
             sample=sample, hop_index=self._hop_index, hop_time=self._hop_time(t),
             new_plan=new_plan, plan=self._plan, queue_length=self.queue_length,
             com_estimate_state=self.com_estimate_state(t), planned_from=self._planned_from,
-            zmp_margin_m=margin, ik_residual=residual, ik_residuals=residuals,
+            zmp_margin_m=entry.margin, ik_residual=entry.residual,
+            ik_residuals=entry.residuals,
             ik_converged=bool(getattr(result, 'converged', True)),
-            ik_iterations=int(getattr(result, 'iterations', 0)), ik_compute_s=ik_s,
+            ik_iterations=int(getattr(result, 'iterations', 0)), ik_compute_s=entry.ik_s,
             plan_compute_s=self._plan_compute_s, last_plan_t=self._last_plan_t,
-            error='; '.join(errors), rejections=tuple(rejections), limit_message=limit_message)
+            error='; '.join(errors), rejections=tuple(rejections),
+            limit_message=entry.limit_message)
 
     def _fault_output(self, t: float, error: str, rejections: list[Rejection],
                       ik_s: float = float('nan')) -> TickOutput:
@@ -795,6 +934,99 @@ class HopController:
             ik_converged=False,
             ik_iterations=0, ik_compute_s=ik_s, plan_compute_s=self._plan_compute_s,
             last_plan_t=self._last_plan_t, error=error, rejections=tuple(rejections))
+
+
+@dataclass(frozen=True)
+class _Tracked:
+    """One tick's tracking: the IK and the limiter at ``t`` (see ``lookahead_job``)."""
+
+    t: float
+    key: Any  # (plan, plan_t0) or (None, reference, feet); None: computed in the tick
+    robot: Any
+    dt: float
+    limited: bool
+    q_ik_in: np.ndarray
+    q_in: np.ndarray
+    sample: PlanSample
+    result: Any
+    q_ik: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    limit_message: str
+    residuals: dict
+    residual: float
+    margin: float
+    ik_s: float
+
+
+class _TrackingError(BcrError):
+    """The IK output is unusable."""
+
+
+def _compute_tracking(t: float, key: Any, sample: PlanSample, solver: Any, limiter: Any,
+                      robot: Any, q_ik_prev: np.ndarray, q_prev: np.ndarray,
+                      dt: float) -> _Tracked:
+    """The IK from the IK's previous solution, then the limiter from the published one.
+
+    The IK tracks the plan from its own previous solution; the limiter then moves the
+    published command towards it within the limits (a lagging command never becomes the IK's
+    start, which would make it iterate to its maximum every tick). A pure function of its
+    arguments: the tick and the lookahead call it alike.
+
+    Raises:
+        Exception: Whatever the IK or the limiter raised, or ``_TrackingError``.
+    """
+    began = time.perf_counter()
+    result = solver.solve(q_ik_prev, sample, dt)
+    q = np.array(result.q, dtype=float)
+    v = np.array(result.v, dtype=float)
+    nv = int(robot.nv)
+    if q.shape != q_prev.shape or v.shape != (nv,):
+        raise _TrackingError(f'IK returned q of shape {q.shape} and v of shape {v.shape}, '
+                             f'expected {q_prev.shape} and {(nv,)}')
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        raise _TrackingError('IK returned a non-finite configuration')
+    q_ik = q
+    limit_message = ''
+    if limiter is not None:
+        # v: of the published step (from the published q, not from the IK's)
+        q, report = limiter.limit(q_prev, q, dt)
+        q, v = np.array(q, dtype=float), np.array(report.velocity, dtype=float)
+        limit_message = report.message
+    positions = np.asarray(robot.joint_positions(q), dtype=float)
+    velocities = v[np.asarray(robot.joint_v_indices)]
+    q.setflags(write=False)
+    v.setflags(write=False)
+    q_ik.setflags(write=False)
+    residuals = dict(getattr(result, 'residuals', {}) or {})
+    tracked = [float(residuals[name]) for name in ('com', 'left_sole', 'right_sole')
+               if name in residuals]
+    zmp_xy = None if sample.zmp_in_world is None else sample.zmp_in_world[:2]
+    margin = zmp_margin(zmp_xy, np.asarray(sample.support_polygon_in_world))
+    return _Tracked(t=t, key=key, robot=robot, dt=dt, limited=limiter is not None,
+                    q_ik_in=q_ik_prev, q_in=q_prev, sample=sample, result=result, q_ik=q_ik,
+                    q=q, v=v, positions=positions, velocities=velocities,
+                    limit_message=limit_message, residuals=residuals,
+                    residual=max(tracked) if tracked else float('nan'), margin=margin,
+                    ik_s=time.perf_counter() - began)
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two configurations are the same object or equal bit for bit."""
+    return a is b or (a.shape == b.shape and a.tobytes() == b.tobytes())
+
+
+def _ready(future: Any) -> bool:
+    """Whether a plan future (``result()``; maybe ``done()``) can be read without waiting."""
+    done = getattr(future, 'done', None)
+    return True if done is None else bool(done())
+
+
+def _standing(reference: StartState, feet: FootGeometry) -> PlanSample:
+    from bcr_hop_planner.planner import standing_sample
+    return standing_sample(reference, 0.0, feet)
 
 
 def _limiter(robot: Any) -> Any:

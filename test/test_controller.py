@@ -438,3 +438,62 @@ def test_the_limiter_filters_the_published_command_and_never_becomes_the_iks_sta
     assert check.ok, check.summary()
     # the published command catches up with the IK once the motion is slow again
     np.testing.assert_allclose(limited[-1].q, raw[-1].q, atol=1e-6)
+
+
+def _tick_fingerprint(out) -> tuple:
+    return (out.t, out.mode, out.phase, out.q.tobytes(), out.v.tobytes(),
+            out.joint_positions.tobytes(), out.joint_velocities.tobytes(),
+            out.sample.com_position_in_world.tobytes(), out.ik_iterations,
+            np.float64(out.ik_residual).tobytes(), out.limit_message,
+            np.float64(out.zmp_margin_m).tobytes(), out.hop_index, out.error,
+            tuple((r.reason, r.message) for r in out.rejections))
+
+
+@pytest.mark.parametrize('plan_ahead_s', [0.0, 0.05])
+def test_the_lookahead_gives_bit_identical_outputs_through_every_event(robot, plan_ahead_s):
+    """Tracking computed ahead (as the node's worker does, here in random chunks, late or
+    stopped early) is used only when the tick would compute the very same thing: hops back to
+    back, an infeasible goal, new parameters, a cancel in flight, a robot switch at idle and
+    COM estimates every tick give the same outputs bit for bit as without it."""
+    rng = np.random.default_rng(7)
+
+    def scenario(controller, lookahead):
+        outs, pending = [], []
+        controller.push_goals([goal(0.04), goal(0.0), goal(0.5), goal(0.04), goal(0.0)])
+        for k in range(360):
+            t = k * DT
+            if k == 40:
+                controller.set_params(HopParams(z1=0.275))
+            if k == 140:
+                controller.cancel()
+            if k == 200:
+                controller.set_robot(default_robot())  # another model object: entries dropped
+            if k == 230:
+                controller.push_goals([goal(0.03), goal(0.0)])
+            reference = outs[-1].sample.com_position_in_world if outs else np.array(
+                [0.0, 0.0, 0.26])
+            controller.push_com_estimate(ComState(reference + 1e-3 * np.array([1.0, -1.0, 0.0]),
+                                                  np.zeros(3)), t)
+            outs.append(controller.step(t))
+            if lookahead:
+                while pending and rng.random() < 0.8:  # some results arrive ticks late
+                    controller.add_lookahead(pending.pop(0))
+                job = controller.lookahead_job([(k + 1 + controller.lookahead_depth + i) * DT
+                                                for i in range(int(rng.integers(0, 12)))])
+                if job is not None:
+                    budget = [int(rng.integers(1, 15))]  # should_stop after this many ticks
+
+                    def should_stop(budget=budget):
+                        budget[0] -= 1
+                        return budget[0] <= 0
+
+                    pending.append(job(should_stop))
+        return outs
+
+    plain = scenario(make(robot, plan_ahead_s=plan_ahead_s), False)
+    ahead_controller = make(robot, plan_ahead_s=plan_ahead_s)
+    ahead = scenario(ahead_controller, True)
+    assert [_tick_fingerprint(out) for out in ahead] == [_tick_fingerprint(out) for out in plain]
+    assert sum(out.new_plan for out in plain) >= 4 and plain[-1].mode == 'idle'
+    assert any(r.reason == 'infeasible' for out in plain for r in out.rejections)
+    assert ahead_controller.lookahead_hits > 0.5 * len(ahead)
