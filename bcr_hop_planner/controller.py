@@ -255,6 +255,7 @@ class _NextHop:
     source: str
     start_t: Optional[float]  # None: at the end of the hop in flight
     result: Any  # has .result() -> (plan or None, exception or None, compute time [s])
+    serial: int = 0  # names the plan in the lookahead's entries
 
 
 class _Done:
@@ -362,6 +363,10 @@ class HopController:
         self._lookahead: deque[_Tracked] = deque()
         self._lookahead_tools: Optional[tuple] = None
         self.lookahead_hits = 0
+        self._serial = 0  # last serial given to a plan or a robot model
+        self._plan_serial = 0
+        self._reference_serial = 0  # the plan whose end is the reference (0: start)
+        self._robot_serial = 0
 
     # ------------------------------------------------------------------ inputs
     def push_goal(self, goal: HopGoal, stamp_s: Optional[float] = None) -> None:
@@ -528,7 +533,9 @@ class HopController:
             if self._plan is None and self._idle_t0 is None:
                 self._idle_t0 = t
             entry = self._take_lookahead(t)
-            sample = entry.sample if entry is not None else self._sample(t)
+            sample = entry.sample if entry is not None else None
+            if sample is None:
+                sample = self._sample(t)
         except Exception as exn:  # noqa: BLE001 - the controller must never raise
             errors.append(f'{type(exn).__name__}: {exn}')
             return self._fault_output(t, '; '.join(errors), rejections)
@@ -537,78 +544,70 @@ class HopController:
     # ------------------------------------------------------------------ lookahead
     @property
     def lookahead_depth(self) -> int:
-        """Ticks ahead whose tracking is already computed (see :meth:`lookahead_job`)."""
+        """Ticks ahead whose tracking is already computed (see :meth:`lookahead_request`)."""
         return len(self._lookahead)
 
-    def lookahead_job(self, times: Sequence[float]) -> Optional[Callable[..., list]]:
-        """A job that computes, ahead of time, the tracking of the coming ticks at ``times``.
+    @property
+    def robot_serial(self) -> int:
+        """Changes whenever another robot model is adopted (names it in lookahead requests)."""
+        return self._robot_serial
 
-        The IK and the output limiter of a tick depend only on the tick time, the plan (or
-        the standing hold) in effect, and the previous tick's IK and published
-        configurations; inside a hop in flight none of them can change. The job computes that
-        chain for the ticks at ``times`` (those after the last tick already computed, within
-        the hop in flight, the launched next hop once its plan is ready, and the standing hold
-        after them) with its own IK solver and limiter. It reads nothing of the controller
-        when it runs, so it may run in another thread; give its result to
+    def lookahead_request(self, times: Sequence[float]) -> Optional['LookaheadRequest']:
+        """What to compute to have the tracking of the coming ticks at ``times`` ahead of time.
+
+        The IK and the output limiter of a tick depend only on the tick time, the plan (or the
+        standing hold) in effect, and the previous tick's IK and published configurations;
+        inside a hop in flight none of them can change. The request names that chain for the
+        ticks at ``times`` after the last one already computed: within the hop in flight, the
+        launched next hop once its plan is ready, and the standing hold after them. Compute it
+        with :func:`compute_lookahead` anywhere (another thread or process: the request holds
+        no reference to the controller's mutable state) and give the entries to
         :meth:`add_lookahead`. :meth:`step` uses an entry only when all its inputs are the
-        ones the tick would use (identical objects), so the outputs are bit-identical with or
-        without it (the entries left over by a cancel, a robot switch or a failed plan are
-        dropped).
+        ones the tick would use (same plan, robot and rate; configurations equal bit for bit),
+        so the outputs are bit-identical with or without it; entries left over by a cancel, a
+        robot switch or a failed plan are dropped.
 
         Args:
             times: Controller times of the coming ticks, increasing [s].
 
         Returns:
-            ``job(should_stop=None) -> list`` of entries (``should_stop()`` True ends the job
-            early, after the current tick), or None when there is nothing to compute.
+            The request, or None when there is nothing to compute.
         """
         if self._lookahead:
             tail = self._lookahead[-1]
-            t_last, q_ik, q_pub, segment = tail.t, tail.q_ik, tail.q, tail.key
+            t_last, q_ik, q_pub, key = tail.t, tail.q_ik, tail.q, tail.key
         else:
             t_last, q_ik, q_pub = self._last_t, self._ik_q, self._q
-            segment = self._segment_key()
-        times = [float(t) for t in times if t > t_last]
+            key = self._segment_key()
+        times = tuple(float(t) for t in times if t > t_last)
         if not times or self._pending_robot is not None:
             return None
-        segments = self._lookahead_segments(segment)
+        segments = self._lookahead_segments(key)
         if not segments:
             return None
-        robot, weights, dt = self.robot, self._ik_weights, self.settings.dt
-        limited = self._limiter is not None
-        tools = self._worker_tools
+        return LookaheadRequest(times=times, segments=segments, robot_serial=self._robot_serial,
+                                dt=self.settings.dt, limited=self._limiter is not None,
+                                q_ik=q_ik, q=q_pub)
+
+    def lookahead_job(self, times: Sequence[float]) -> Optional[Callable[..., list]]:
+        """:meth:`lookahead_request` as a job ``job(should_stop=None) -> entries`` for a thread.
+
+        The job uses an IK solver and a limiter of its own (one thread at a time may run the
+        jobs of a controller).
+        """
+        request = self.lookahead_request(times)
+        if request is None:
+            return None
+        robot, weights, tools = self.robot, self._ik_weights, self._worker_tools
 
         def job(should_stop: Optional[Callable[[], bool]] = None) -> list:
-            solver, limiter = tools(robot, weights, limited)
-            entries: list[_Tracked] = []
-            chain_ik, chain_q = q_ik, q_pub
-            index = 0
-            plan, t0, idle_key = segments[0]
-            for t in times:
-                while plan is not None and t - t0 >= plan.duration - TIME_EPSILON_S:
-                    index += 1  # the hop ends at this tick; the next segment starts at it
-                    if index >= len(segments):
-                        return entries
-                    plan, t0, idle_key = segments[index]
-                    t0 = t
-                key = (plan, t0) if plan is not None else idle_key
-                try:
-                    sample = (plan.sample(t - t0) if plan is not None
-                              else _standing(idle_key[1], idle_key[2]))
-                    entry = _compute_tracking(t, key, sample, solver, limiter, robot,
-                                              chain_ik, chain_q, dt)
-                except Exception:  # noqa: BLE001 - the tick itself will compute and report it
-                    break
-                entries.append(entry)
-                chain_ik, chain_q = entry.q_ik, entry.q
-                if should_stop is not None and should_stop():
-                    break
-            return entries
+            solver, limiter = tools(robot, weights, request.limited)
+            return compute_lookahead(request, robot, solver, limiter, should_stop)
 
         return job
 
     def add_lookahead(self, entries: Sequence[Any]) -> int:
-        """Keep the entries of a :meth:`lookahead_job` that continue the chain; return how many.
+        """Keep the entries (of :func:`compute_lookahead`) that continue the chain; how many.
 
         Entries for ticks already run are skipped; the rest are kept if the first of them
         starts from the state the controller (or the last entry kept) is in.
@@ -624,42 +623,56 @@ class HopController:
             chained = _same(first.q_ik_in, tail.q_ik) and _same(first.q_in, tail.q)
         else:
             chained = _same(first.q_ik_in, self._ik_q) and _same(first.q_in, self._q)
-        if not chained or first.robot is not self.robot:
+        if not chained or first.robot_serial != self._robot_serial:
             return 0
         self._lookahead.extend(entries)
         return len(entries)
 
     def _segment_key(self) -> tuple:
         if self._plan is not None:
-            return (self._plan, self._plan_t0)
-        return (None, self._reference, self.feet)
+            return ('plan', self._plan_serial, self._plan_t0)
+        return ('idle', self._reference_serial, self.feet)
 
-    def _lookahead_segments(self, key: tuple) -> list:
-        """What the coming ticks track, from the segment ``key`` of the chain's last tick on.
+    def _lookahead_segments(self, key: tuple) -> tuple:
+        """The segments of the coming ticks, from the segment ``key`` of the chain's last tick.
 
         Returns:
-            ``[(plan, plan_t0, None)]`` for a hop, ``[(None, None, idle_key)]`` for the
-            standing hold; each segment after the first starts at the tick where the one
+            ``LookaheadSegment`` s: each after the first starts at the tick where the one
             before ends. Empty when the coming ticks are not known.
         """
-        plan = key[0]
-        if plan is None:  # the standing hold: until a launched hop starts
-            if (self._plan is not None or key[1] is not self._reference
-                    or key[2] is not self.feet or self._pending_feet is not None
+        if key[0] == 'idle':  # the standing hold: until a launched hop starts
+            if (self._plan is not None or key[1] != self._reference_serial
+                    or key[2] != self.feet or self._pending_feet is not None
                     or self._next is not None):
-                return []  # a launched hop starts at a tick the lookahead does not know
-            return [(None, None, key)]
-        segments = [(plan, key[1], None)]
-        if plan is self._plan:
-            upcoming = self._next
-            if upcoming is not None:
-                if upcoming.start_t is None and _ready(upcoming.result):
-                    next_plan, exn, _ = upcoming.result.result()
-                    if exn is None and next_plan is not None:
-                        segments.append((next_plan, None, None))
-            elif not self._queue and not self._inputs and self._pending_feet is None:
-                segments.append((None, None, (None, plan.end_start_state, self.feet)))
-        return segments
+                return ()  # a launched hop starts at a tick the lookahead does not know
+            return (LookaheadSegment(key[1], None, None, self._reference, self.feet),)
+        serial = key[1]
+        if self._plan is not None and serial == self._plan_serial:
+            segments = [LookaheadSegment(serial, self._plan_t0, self._plan)]
+        elif self._next is not None and serial == self._next.serial:
+            plan = self._ready_plan(self._next)
+            if plan is None:
+                return ()
+            return (LookaheadSegment(serial, key[2], plan),)
+        else:
+            return ()
+        plan = self._plan
+        upcoming = self._next
+        if upcoming is not None:
+            next_plan = self._ready_plan(upcoming) if upcoming.start_t is None else None
+            if next_plan is not None:
+                segments.append(LookaheadSegment(upcoming.serial, None, next_plan))
+        elif not self._queue and not self._inputs and self._pending_feet is None:
+            segments.append(LookaheadSegment(serial, None, None, plan.end_start_state,
+                                             self.feet))
+        return tuple(segments)
+
+    @staticmethod
+    def _ready_plan(upcoming: _NextHop) -> Any:
+        if not _ready(upcoming.result):
+            return None
+        plan, exn, _ = upcoming.result.result()
+        return plan if exn is None else None
 
     def _take_lookahead(self, t: float) -> Optional['_Tracked']:
         """The precomputed entry of the tick at ``t`` if it is valid (else drop them all)."""
@@ -669,13 +682,9 @@ class HopController:
         if not ahead or ahead[0].t != t:
             return None
         entry = ahead[0]
-        key = entry.key
-        if self._plan is not None:
-            valid = key[0] is self._plan and key[1] == self._plan_t0
-        else:
-            valid = key[0] is None and key[1] is self._reference and key[2] is self.feet
-        if (valid and _same(entry.q_ik_in, self._ik_q) and _same(entry.q_in, self._q)
-                and entry.robot is self.robot and entry.dt == self.settings.dt
+        if (entry.key == self._segment_key() and _same(entry.q_ik_in, self._ik_q)
+                and _same(entry.q_in, self._q) and entry.robot_serial == self._robot_serial
+                and entry.dt == self.settings.dt
                 and entry.limited == (self._limiter is not None)):
             self.lookahead_hits += 1
             return ahead.popleft()
@@ -747,6 +756,7 @@ class HopController:
         self._reference = plan.end_start_state
         self._plan = None
         self._idle_t0 = self._plan_t0 + plan.duration
+        self._reference_serial = self._plan_serial
         self.hops_completed += 1
 
     def _adopt_pending_model(self, errors: list[str]) -> None:
@@ -768,6 +778,8 @@ class HopController:
                 return
             q0.setflags(write=False)
             self.robot, self._ik, self._q, self._nv = robot, solver, q0, int(robot.nv)
+            self._serial += 1
+            self._robot_serial = self._serial
             self._ik_q = q0
             self._limiter = limiter
             self._last_safe_sample = None
@@ -825,7 +837,9 @@ class HopController:
         except Exception as exn:  # noqa: BLE001 - e.g. the worker pool is shut down
             failure = (None, exn, 0.0)
             future = _Done(lambda: failure)
-        self._next = _NextHop(goal, source, None if plan is not None else t + ahead, future)
+        self._serial += 1
+        self._next = _NextHop(goal, source, None if plan is not None else t + ahead, future,
+                              self._serial)
 
     def _start_next_hop(self, t: float, rejections: list[Rejection],
                         errors: list[str]) -> bool:
@@ -854,6 +868,7 @@ class HopController:
             self._pending_feet = None
         self._plan = plan
         self._plan_t0 = t
+        self._plan_serial = upcoming.serial
         self._planned_from = upcoming.source
         self._hop_index += 1
         self._idle_t0 = None
@@ -882,7 +897,8 @@ class HopController:
             began = time.perf_counter()
             try:
                 entry = _compute_tracking(t, None, sample, self._ik, self._limiter, self.robot,
-                                          self._ik_q, self._q, self.settings.dt)
+                                          self._ik_q, self._q, self.settings.dt,
+                                          self._robot_serial)
             except Exception as exn:  # noqa: BLE001 - hold the last safe posture
                 errors.append(f'IK failed, holding the last safe posture: '
                               f'{type(exn).__name__}: {exn}')
@@ -892,7 +908,6 @@ class HopController:
         self._q = q
         self._ik_q = entry.q_ik
         self._last_safe_sample = sample
-        result = entry.result
         return TickOutput(
             t=t, mode='hopping' if self._plan is not None else 'idle', phase=sample.phase,
             q=q, v=v, joint_names=tuple(self.robot.joint_names),
@@ -903,11 +918,10 @@ class HopController:
             com_estimate_state=self.com_estimate_state(t), planned_from=self._planned_from,
             zmp_margin_m=entry.margin, ik_residual=entry.residual,
             ik_residuals=entry.residuals,
-            ik_converged=bool(getattr(result, 'converged', True)),
-            ik_iterations=int(getattr(result, 'iterations', 0)), ik_compute_s=entry.ik_s,
-            plan_compute_s=self._plan_compute_s, last_plan_t=self._last_plan_t,
-            error='; '.join(errors), rejections=tuple(rejections),
-            limit_message=entry.limit_message)
+            ik_converged=entry.converged, ik_iterations=entry.iterations,
+            ik_compute_s=entry.ik_s, plan_compute_s=self._plan_compute_s,
+            last_plan_t=self._last_plan_t, error='; '.join(errors),
+            rejections=tuple(rejections), limit_message=entry.limit_message)
 
     def _fault_output(self, t: float, error: str, rejections: list[Rejection],
                       ik_s: float = float('nan')) -> TickOutput:
@@ -937,18 +951,110 @@ class HopController:
 
 
 @dataclass(frozen=True)
+class LookaheadSegment:
+    """A stretch of the coming ticks: one hop, or the standing hold.
+
+    Attributes:
+        serial: The hop's plan serial (the standing hold: the serial of the plan it ends,
+            0 for the start state).
+        t0: Controller time of the hop's start [s]; None: at the tick where the segment
+            before ends (the first segment of a standing hold: unused).
+        plan: The ``HopPlan``; None for the standing hold.
+        reference: The standing hold's state (``StartState``).
+        feet: The standing hold's sole geometry.
+    """
+
+    serial: int
+    t0: Optional[float]
+    plan: Any = None
+    reference: Optional[StartState] = None
+    feet: Optional[FootGeometry] = None
+
+
+@dataclass(frozen=True)
+class LookaheadRequest:
+    """Ticks to compute ahead (see :meth:`HopController.lookahead_request`).
+
+    Attributes:
+        times: Controller times of the ticks [s], increasing.
+        segments: What they track, in order.
+        robot_serial: :attr:`HopController.robot_serial` of the robot to use.
+        dt: Control period [s].
+        limited: Whether the output limiter runs after the IK.
+        q_ik: The IK's configuration at the tick before ``times[0]``.
+        q: The published configuration at that tick.
+    """
+
+    times: tuple[float, ...]
+    segments: tuple[LookaheadSegment, ...]
+    robot_serial: int
+    dt: float
+    limited: bool
+    q_ik: np.ndarray
+    q: np.ndarray
+
+
+def compute_lookahead(request: LookaheadRequest, robot: Any, solver: Any, limiter: Any,
+                      should_stop: Optional[Callable[[], bool]] = None) -> list:
+    """Compute the tracking of a :class:`LookaheadRequest` (for ``add_lookahead``).
+
+    Args:
+        request: What to compute.
+        robot: The robot model of ``request.robot_serial``.
+        solver: A ``WeightedIk`` for it (with the controller's weights), not used elsewhere
+            meanwhile.
+        limiter: An ``OutputLimiter`` for it if ``request.limited``, else None.
+        should_stop: Called after each tick; True ends the computation there.
+
+    Returns:
+        The entries, one per tick from ``times[0]`` on, until the segments end, a tick fails
+        (the tick itself then computes and reports it) or ``should_stop()``.
+    """
+    entries: list[_Tracked] = []
+    chain_ik, chain_q = request.q_ik, request.q
+    segments = request.segments
+    index = 0
+    segment = segments[0]
+    t0 = segment.t0
+    for t in request.times:
+        while segment.plan is not None and t - t0 >= segment.plan.duration - TIME_EPSILON_S:
+            index += 1  # the hop ends at this tick; the next segment starts at it
+            if index >= len(segments):
+                return entries
+            segment = segments[index]
+            t0 = t
+        if segment.plan is not None:
+            key: tuple = ('plan', segment.serial, t0)
+        else:
+            key = ('idle', segment.serial, segment.feet)
+        try:
+            sample = (segment.plan.sample(t - t0) if segment.plan is not None
+                      else _standing(segment.reference, segment.feet))
+            entry = _compute_tracking(t, key, sample, solver, limiter, robot, chain_ik,
+                                      chain_q, request.dt, request.robot_serial)
+        except Exception:  # noqa: BLE001 - the tick itself will compute and report it
+            break
+        entries.append(entry)
+        chain_ik, chain_q = entry.q_ik, entry.q
+        if should_stop is not None and should_stop():
+            break
+    return entries
+
+
+@dataclass(frozen=True)
 class _Tracked:
     """One tick's tracking: the IK and the limiter at ``t`` (see ``lookahead_job``)."""
 
     t: float
-    key: Any  # (plan, plan_t0) or (None, reference, feet); None: computed in the tick
-    robot: Any
+    key: Any  # ('plan', serial, plan_t0) or ('idle', reference serial, feet); None: in the tick
+    robot_serial: int
     dt: float
     limited: bool
     q_ik_in: np.ndarray
     q_in: np.ndarray
-    sample: PlanSample
-    result: Any
+    sample: Optional[PlanSample]  # None: the tick samples the plan itself
+    iterations: int
+    converged: bool
     q_ik: np.ndarray
     q: np.ndarray
     v: np.ndarray
@@ -967,7 +1073,7 @@ class _TrackingError(BcrError):
 
 def _compute_tracking(t: float, key: Any, sample: PlanSample, solver: Any, limiter: Any,
                       robot: Any, q_ik_prev: np.ndarray, q_prev: np.ndarray,
-                      dt: float) -> _Tracked:
+                      dt: float, robot_serial: int) -> _Tracked:
     """The IK from the IK's previous solution, then the limiter from the published one.
 
     The IK tracks the plan from its own previous solution; the limiter then moves the
@@ -1005,8 +1111,10 @@ def _compute_tracking(t: float, key: Any, sample: PlanSample, solver: Any, limit
                if name in residuals]
     zmp_xy = None if sample.zmp_in_world is None else sample.zmp_in_world[:2]
     margin = zmp_margin(zmp_xy, np.asarray(sample.support_polygon_in_world))
-    return _Tracked(t=t, key=key, robot=robot, dt=dt, limited=limiter is not None,
-                    q_ik_in=q_ik_prev, q_in=q_prev, sample=sample, result=result, q_ik=q_ik,
+    return _Tracked(t=t, key=key, robot_serial=robot_serial, dt=dt,
+                    limited=limiter is not None, q_ik_in=q_ik_prev, q_in=q_prev, sample=sample,
+                    iterations=int(getattr(result, 'iterations', 0)),
+                    converged=bool(getattr(result, 'converged', True)), q_ik=q_ik,
                     q=q, v=v, positions=positions, velocities=velocities,
                     limit_message=limit_message, residuals=residuals,
                     residual=max(tracked) if tracked else float('nan'), margin=margin,

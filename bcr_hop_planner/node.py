@@ -60,6 +60,8 @@ TRAJECTORY_SAMPLES_PER_TICK = 3  # the markers are complete 20 ticks after a pla
 DEFERRED_SLACK_S = 4e-4  # wall mode: deferred work runs if this much of the period is left [s]
 MAX_DEFERRED = 4  # deferred diagnostics waiting at most (more are dropped)
 GATE_LEAD_NS = 250_000  # wall mode: the plan worker is parked this long before a tick [ns]
+LOOKAHEAD_TICKS = 40  # wall mode: the worker keeps the tracking of this many ticks computed ahead
+LOOKAHEAD_CHUNK = 8  # ticks per lookahead job
 SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock')
 
 
@@ -118,6 +120,7 @@ class HopPlannerNode(Node):
         self._worker = worker
         self._worker_polylines: Optional[tuple] = None  # (plan, (COM, ZMP)) from the worker
         self._deferred: list = []  # (function, args) run after the tick's outputs are out
+        self._lookahead_future: Any = None
 
         self.pub_joint_states = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_markers = self.create_publisher(MarkerArray, 'zmp_markers', 10)
@@ -375,6 +378,7 @@ class HopPlannerNode(Node):
                     if next_target - time.monotonic_ns() > DEFERRED_SLACK_S * NS_PER_S:
                         function, args = self._deferred.pop(0)
                         function(*args)
+                self._feed_lookahead(k)
             except Exception as exn:  # noqa: BLE001 - never stop publishing
                 if not self.context.ok():
                     worker.release()
@@ -383,6 +387,35 @@ class HopPlannerNode(Node):
                                         throttle_duration_sec=1.0)
             worker.release()
             k += 1
+
+    def _feed_lookahead(self, k: int) -> None:
+        """Wall clock: hand the worker's lookahead to the controller; start the next job.
+
+        The worker computes the IK and the limiter of the coming ticks between the ticks
+        (``HopController.lookahead_job``), so that a tick mostly only publishes; the
+        controller uses an entry only when it is bit-identical to what the tick would compute.
+        """
+        future = self._lookahead_future
+        if future is not None:
+            if not future.done():
+                return
+            self._lookahead_future = None
+            try:
+                entries = future.result()
+            except Exception as exn:  # noqa: BLE001 - the ticks compute it themselves
+                self._last_error = f'lookahead: {type(exn).__name__}: {exn}'
+                entries = []
+            with self._lock:
+                self.controller.add_lookahead(entries)
+        with self._lock:
+            depth = self.controller.lookahead_depth
+            if depth >= LOOKAHEAD_TICKS:
+                return
+            times = [self._controller_time(self.tick_stamp_ns(k + 1 + depth + i))
+                     for i in range(LOOKAHEAD_CHUNK)]
+            job = self.controller.lookahead_job(times)
+        if job is not None:
+            self._lookahead_future = self._worker.submit_background(job)
 
     def run_tick(self, k: int, lateness_s: float) -> TickOutput:
         """Step the controller for tick ``k`` and publish everything stamped ``t_k``.
@@ -490,7 +523,7 @@ class HopPlannerNode(Node):
             'pending_goals': controller.pending_goals,
             'com_estimates_rejected': controller.com_estimates_rejected,
             'last_error': self._last_error, 'output_limited': out.limit_message,
-            'ticks': self.ticks,
+            'ticks': self.ticks, 'ticks_from_lookahead': controller.lookahead_hits,
             'ticks_late': self._late_ticks, 'ticks_skipped': self.ticks_skipped,
             'control_rate_hz': self._rate, 'sim_time': self.use_sim_time,
             **{key: value for key, value in self.timing_summary().items()},
@@ -568,10 +601,29 @@ class PlanWorker:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='bcr_plan')
         self._open = threading.Event()
         self._open.set()
+        self._count_lock = threading.Lock()
+        self._plans_waiting = 0
 
     def submit(self, job: Any) -> Any:
         """Run ``job()`` in the worker; return its ``concurrent.futures.Future``."""
-        return self._pool.submit(self._run, job)
+        with self._count_lock:
+            self._plans_waiting += 1
+        return self._pool.submit(self._run_plan, job)
+
+    def submit_background(self, job: Any) -> Any:
+        """Run ``job(should_stop)``, which must return early when ``should_stop()`` is True.
+
+        ``should_stop()`` is True while a job of :meth:`submit` waits: the plans go first.
+        """
+        return self._pool.submit(self._run, lambda: job(self._plan_waiting))
+
+    def _plan_waiting(self) -> bool:
+        return self._plans_waiting > 0
+
+    def _run_plan(self, job: Any) -> Any:
+        with self._count_lock:
+            self._plans_waiting -= 1
+        return self._run(job)
 
     def hold(self) -> None:
         """Park the worker at its next call (until :meth:`release`)."""
@@ -607,6 +659,9 @@ class _GatedFuture:
     def __init__(self, future: Any, worker: PlanWorker) -> None:
         self._future = future
         self._worker = worker
+
+    def done(self) -> bool:
+        return self._future.done()
 
     def result(self) -> Any:
         if not self._future.done():
