@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -449,51 +450,89 @@ def _tick_fingerprint(out) -> tuple:
             tuple((r.reason, r.message) for r in out.rejections))
 
 
+def lookahead_scenario(controller, feed=None) -> list:
+    """Hops back to back, an infeasible goal, new parameters, a cancel in flight, a robot
+    switch at idle and COM estimates every tick; ``feed(controller, k)`` after each tick."""
+    outs = []
+    controller.push_goals([goal(0.04), goal(0.0), goal(0.5), goal(0.04), goal(0.0)])
+    for k in range(360):
+        t = k * DT
+        if k == 40:
+            controller.set_params(HopParams(z1=0.275))
+        if k == 140:
+            controller.cancel()
+        if k == 200:
+            controller.set_robot(default_robot())  # another model object: entries dropped
+        if k == 230:
+            controller.push_goals([goal(0.03), goal(0.0)])
+        reference = outs[-1].sample.com_position_in_world if outs else np.array(
+            [0.0, 0.0, 0.26])
+        controller.push_com_estimate(ComState(reference + 1e-3 * np.array([1.0, -1.0, 0.0]),
+                                              np.zeros(3)), t)
+        outs.append(controller.step(t))
+        if feed is not None:
+            feed(controller, k)
+    assert sum(out.new_plan for out in outs) >= 4 and outs[-1].mode == 'idle'
+    assert any(r.reason == 'infeasible' for out in outs for r in out.rejections)
+    return outs
+
+
 @pytest.mark.parametrize('plan_ahead_s', [0.0, 0.05])
 def test_the_lookahead_gives_bit_identical_outputs_through_every_event(robot, plan_ahead_s):
-    """Tracking computed ahead (as the node's worker does, here in random chunks, late or
-    stopped early) is used only when the tick would compute the very same thing: hops back to
-    back, an infeasible goal, new parameters, a cancel in flight, a robot switch at idle and
-    COM estimates every tick give the same outputs bit for bit as without it."""
+    """Tracking computed ahead (as the node does, here in random chunks, late or stopped
+    early) is used only when the tick would compute the very same thing: every event of
+    ``lookahead_scenario`` gives the same outputs bit for bit as without it."""
     rng = np.random.default_rng(7)
+    pending = []
 
-    def scenario(controller, lookahead):
-        outs, pending = [], []
-        controller.push_goals([goal(0.04), goal(0.0), goal(0.5), goal(0.04), goal(0.0)])
-        for k in range(360):
-            t = k * DT
-            if k == 40:
-                controller.set_params(HopParams(z1=0.275))
-            if k == 140:
-                controller.cancel()
-            if k == 200:
-                controller.set_robot(default_robot())  # another model object: entries dropped
-            if k == 230:
-                controller.push_goals([goal(0.03), goal(0.0)])
-            reference = outs[-1].sample.com_position_in_world if outs else np.array(
-                [0.0, 0.0, 0.26])
-            controller.push_com_estimate(ComState(reference + 1e-3 * np.array([1.0, -1.0, 0.0]),
-                                                  np.zeros(3)), t)
-            outs.append(controller.step(t))
-            if lookahead:
-                while pending and rng.random() < 0.8:  # some results arrive ticks late
-                    controller.add_lookahead(pending.pop(0))
-                job = controller.lookahead_job([(k + 1 + controller.lookahead_depth + i) * DT
-                                                for i in range(int(rng.integers(0, 12)))])
-                if job is not None:
-                    budget = [int(rng.integers(1, 15))]  # should_stop after this many ticks
+    def feed(controller, k):
+        while pending and rng.random() < 0.8:  # some results arrive ticks late
+            controller.add_lookahead(pending.pop(0))
+        job = controller.lookahead_job([(k + 1 + controller.lookahead_depth + i) * DT
+                                        for i in range(int(rng.integers(0, 12)))])
+        if job is not None:
+            budget = [int(rng.integers(1, 15))]  # should_stop after this many ticks
 
-                    def should_stop(budget=budget):
-                        budget[0] -= 1
-                        return budget[0] <= 0
+            def should_stop(budget=budget):
+                budget[0] -= 1
+                return budget[0] <= 0
 
-                    pending.append(job(should_stop))
-        return outs
+            pending.append(job(should_stop))
 
-    plain = scenario(make(robot, plan_ahead_s=plan_ahead_s), False)
+    plain = lookahead_scenario(make(robot, plan_ahead_s=plan_ahead_s))
     ahead_controller = make(robot, plan_ahead_s=plan_ahead_s)
-    ahead = scenario(ahead_controller, True)
+    ahead = lookahead_scenario(ahead_controller, feed)
     assert [_tick_fingerprint(out) for out in ahead] == [_tick_fingerprint(out) for out in plain]
-    assert sum(out.new_plan for out in plain) >= 4 and plain[-1].mode == 'idle'
-    assert any(r.reason == 'infeasible' for out in plain for r in out.rejections)
     assert ahead_controller.lookahead_hits > 0.5 * len(ahead)
+
+
+def test_the_lookahead_process_gives_bit_identical_outputs(robot):
+    """The same in the child process the node uses (robot rebuilt from its URDF text, hops
+    re-planned from their inputs): bit-identical outputs, most ticks served from it."""
+    from bcr_hop_planner.lookahead import LookaheadProcess
+    process = LookaheadProcess(ahead_weights := make(robot)._ik_weights)
+    del ahead_weights
+
+    def feed(controller, k):
+        for _ in range(50):  # wait up to 0.5 s for the answer (a hop is re-planned first)
+            entries = process.poll()
+            if entries is not None or not process.busy:
+                break
+            time.sleep(0.01)
+        if entries:
+            controller.add_lookahead(entries)
+        if not process.busy:
+            request = controller.lookahead_request(
+                [(k + 1 + controller.lookahead_depth + i) * DT for i in range(20)])
+            if request is not None:
+                process.submit(request, controller.robot)
+
+    try:
+        plain = lookahead_scenario(make(robot, plan_ahead_s=0.05))
+        ahead_controller = make(robot, plan_ahead_s=0.05)
+        ahead = lookahead_scenario(ahead_controller, feed)
+    finally:
+        process.close()
+    assert [_tick_fingerprint(out) for out in ahead] == [_tick_fingerprint(out) for out in plain]
+    assert ahead_controller.lookahead_hits > 0.5 * len(ahead), ahead_controller.lookahead_hits
+

@@ -1,0 +1,263 @@
+"""The lookahead in a process of its own: the IK of the coming ticks computed on another core.
+
+:meth:`HopController.lookahead_request` names the ticks whose tracking (IK and output
+limiter) is already determined; :func:`~bcr_hop_planner.controller.compute_lookahead` computes
+it. In one Python process that computation would compete with the ticks for the GIL, so
+:class:`LookaheadProcess` runs it in a child Python process (``python -m
+bcr_hop_planner.lookahead``, talking over a socket pair): the child rebuilds the robot from its
+URDF text and re-plans each hop from the plan's own inputs (``plan_hop`` is a pure function),
+so only small messages cross. The controller uses an entry only when its inputs are exactly
+the tick's (see ``HopController.lookahead_request``); the child computes with the same code
+and libraries, and a test checks that the outputs are bit-identical with and without it.
+
+No ROS here: the node owns one :class:`LookaheadProcess` in wall-clock mode.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import replace
+from multiprocessing.connection import Connection
+import os
+import pickle
+import socket
+import subprocess
+import sys
+from typing import Any, Optional
+
+import numpy as np
+
+from bcr_hop_planner.controller import (_Tracked, compute_lookahead, LookaheadRequest,
+                                        LookaheadSegment)
+from bcr_hop_planner.exceptions import BcrError
+
+PLANS_KEPT = 8  # plans the child keeps (the hop in flight and the next one are enough)
+RESIDUAL_NAMES = ('com', 'left_sole', 'right_sole', 'left_sole_position', 'left_sole_rotation',
+                  'right_sole_position', 'right_sole_rotation', 'trunk', 'angular_momentum')
+_SCALARS = 6 + len(RESIDUAL_NAMES)  # t, iterations, converged, residual, margin, ik_s
+
+
+class PlanRef:
+    """Stands for a plan in a request sent to the child (which re-plans it once)."""
+
+    def __init__(self, serial: int) -> None:
+        self.serial = serial
+
+
+class LookaheadProcess:
+    """Computes lookahead requests in a child process, one request at a time.
+
+    Args:
+        weights: The controller's ``IkWeights``.
+
+    Raises:
+        BcrError: The child process cannot be started.
+    """
+
+    def __init__(self, weights: Any) -> None:
+        parent, child = socket.socketpair()
+        env = dict(os.environ)
+        env['PYTHONPATH'] = os.pathsep.join(
+            [os.path.dirname(os.path.dirname(os.path.abspath(__file__)))]
+            + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
+        try:
+            self._process = subprocess.Popen(
+                [sys.executable, '-m', 'bcr_hop_planner.lookahead', str(child.fileno())],
+                pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
+        except OSError as exn:
+            parent.close()
+            child.close()
+            raise BcrError(f'cannot start the lookahead process: {exn}') from exn
+        child.close()
+        self._socket = parent
+        self._conn = Connection(os.dup(parent.fileno()))
+        self._conn.send(('weights', weights))
+        self._robot_serial: Optional[int] = None
+        self._plans: OrderedDict[int, bool] = OrderedDict()
+        self._pending: Optional[tuple[LookaheadRequest, Any]] = None
+        self.requests_sent = 0
+        self.last_error = ''  # what the child reported with its last answer
+
+    @property
+    def busy(self) -> bool:
+        """Whether a request is being computed (its result not yet taken by :meth:`poll`)."""
+        return self._pending is not None
+
+    def submit(self, request: LookaheadRequest, robot: Any) -> bool:
+        """Send ``request`` (robot: the one of ``request.robot_serial``); False if not sent.
+
+        Not sent while busy, or for a robot without URDF text (the child cannot rebuild it).
+        """
+        if self._pending is not None or self._process.poll() is not None:
+            return False
+        robot_message = None
+        if request.robot_serial != self._robot_serial:
+            if getattr(robot, 'urdf_xml', None) is None:
+                return False
+            robot_message = (request.robot_serial, robot.urdf_xml, robot.config)
+            self._plans.clear()
+        plans = []
+        segments = []
+        for segment in request.segments:
+            if segment.plan is not None:
+                if segment.serial not in self._plans:
+                    plan = segment.plan
+                    plans.append((segment.serial, plan.start, plan.goal, plan.params, plan.feet))
+                    self._plans[segment.serial] = True
+                    while len(self._plans) > PLANS_KEPT:
+                        self._plans.popitem(last=False)
+                segment = replace(segment, plan=PlanRef(segment.serial))
+            segments.append(segment)
+        try:
+            self._conn.send(('job', robot_message, plans, replace(request,
+                                                                 segments=tuple(segments))))
+        except (OSError, ValueError):
+            return False
+        if robot_message is not None:
+            self._robot_serial = request.robot_serial
+        self._pending = (request, robot)
+        self.requests_sent += 1
+        return True
+
+    def poll(self) -> Optional[list]:
+        """The entries of the request sent, if they are back (else None; never waits)."""
+        if self._pending is None:
+            return None
+        try:
+            if not self._conn.poll():
+                return None
+            data = self._conn.recv_bytes()
+        except (OSError, EOFError):
+            self._pending = None
+            return []
+        request, robot = self._pending
+        self._pending = None
+        packed = pickle.loads(data)
+        self.last_error = packed[3]
+        return unpack(packed, request, robot)
+
+    def close(self) -> None:
+        """Stop the child process."""
+        try:
+            self._conn.send(None)
+        except (OSError, ValueError):
+            pass
+        try:
+            self._process.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            self._process.kill()
+            self._process.wait()
+        self._conn.close()
+        self._socket.close()
+
+
+def pack(entries: list) -> tuple:
+    """Entries as (one float array, their keys, their limiter messages) for the socket."""
+    if not entries:
+        return (np.zeros((0, 0)), [], [])
+    first = entries[0]
+    nq, nv = first.q.shape[0], first.v.shape[0]
+    rows = np.empty((len(entries), _SCALARS + 2 * nq + nv))
+    for row, entry in zip(rows, entries):
+        row[0] = entry.t
+        row[1] = entry.iterations
+        row[2] = entry.converged
+        row[3] = entry.residual
+        row[4] = entry.margin
+        row[5] = entry.ik_s
+        row[6:_SCALARS] = [entry.residuals.get(name, np.nan) for name in RESIDUAL_NAMES]
+        row[_SCALARS:_SCALARS + nq] = entry.q_ik
+        row[_SCALARS + nq:_SCALARS + 2 * nq] = entry.q
+        row[_SCALARS + 2 * nq:] = entry.v
+    return (rows, [entry.key for entry in entries], [entry.limit_message for entry in entries])
+
+
+def unpack(packed: tuple, request: LookaheadRequest, robot: Any) -> list:
+    """The entries of :func:`pack` (``request``: what was asked; ``robot``: its model)."""
+    rows, keys, messages = packed[:3]
+    entries = []
+    nq, nv = int(robot.nq), int(robot.nv)
+    joint_v = np.asarray(robot.joint_v_indices)
+    q_ik_in, q_in = request.q_ik, request.q
+    for row, key, message in zip(rows, keys, messages):
+        q_ik = row[_SCALARS:_SCALARS + nq].copy()
+        q = row[_SCALARS + nq:_SCALARS + 2 * nq].copy()
+        v = row[_SCALARS + 2 * nq:_SCALARS + 2 * nq + nv].copy()
+        for array in (q_ik, q, v):
+            array.setflags(write=False)
+        residuals = {name: float(value) for name, value in zip(RESIDUAL_NAMES, row[6:_SCALARS])
+                     if not np.isnan(value)}
+        entries.append(_Tracked(
+            t=float(row[0]), key=key, robot_serial=request.robot_serial, dt=request.dt,
+            limited=request.limited, q_ik_in=q_ik_in, q_in=q_in, sample=None,
+            iterations=int(row[1]), converged=bool(row[2]), q_ik=q_ik, q=q, v=v,
+            positions=np.asarray(robot.joint_positions(q), dtype=float),
+            velocities=v[joint_v], limit_message=message, residuals=residuals,
+            residual=float(row[3]), margin=float(row[4]), ik_s=float(row[5])))
+        q_ik_in, q_in = q_ik, q
+    return entries
+
+
+def serve(conn: Connection) -> None:
+    """The child's loop: answer each request with its packed entries until ``None`` or EOF."""
+    from bcr_hop_planner.ik import WeightedIk
+    from bcr_hop_planner.planner import plan_hop
+    from bcr_hop_planner.robot_model import load_robot
+    from bcr_hop_planner.safety import OutputLimiter
+
+    weights = None
+    tools: Optional[tuple] = None  # (robot, solver, limiter)
+    plans: OrderedDict[int, Any] = OrderedDict()
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        if message is None:
+            return
+        if message[0] == 'weights':
+            weights = message[1]
+            continue
+        _, robot_message, new_plans, request = message
+        entries: list = []
+        try:
+            if robot_message is not None:
+                _, urdf_xml, config = robot_message
+                robot = load_robot(urdf_xml=urdf_xml, config=config)
+                tools = (robot, WeightedIk(robot, weights), OutputLimiter(robot))
+                plans.clear()
+            for serial, start, goal, params, feet in new_plans:
+                try:
+                    plans[serial] = plan_hop(start, goal, params, feet)
+                except Exception:  # noqa: BLE001 - its segment is not computed
+                    plans[serial] = None
+                while len(plans) > PLANS_KEPT:
+                    plans.popitem(last=False)
+            segments = []
+            for segment in request.segments:
+                if isinstance(segment.plan, PlanRef):
+                    plan = plans.get(segment.plan.serial)
+                    if plan is None:
+                        break
+                    segment = LookaheadSegment(segment.serial, segment.t0, plan)
+                segments.append(segment)
+            if tools is not None and segments:
+                robot, solver, limiter = tools
+                entries = compute_lookahead(replace(request, segments=tuple(segments)), robot,
+                                            solver, limiter if request.limited else None)
+            error = ''
+        except Exception as exn:  # noqa: BLE001 - the ticks compute what is missing themselves
+            entries, error = [], f'{type(exn).__name__}: {exn}'
+        conn.send_bytes(pickle.dumps(pack(entries) + (error,), protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """Entry point of the child process: ``python -m bcr_hop_planner.lookahead <fd>``."""
+    argv = sys.argv[1:] if argv is None else argv
+    from bcr_hop_planner import lookahead  # not __main__: PlanRef must be the package's class
+    lookahead.serve(Connection(int(argv[0])))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
