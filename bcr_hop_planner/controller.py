@@ -190,6 +190,8 @@ class TickOutput:
         error: '' or the message of the error handled at this tick.
         rejections: Rejections that happened at this tick.
         limit_message: What the output limiter changed ('' if nothing, or limiter off).
+        ik_from_lookahead: The IK and limiter of this tick were computed ahead (see
+            :meth:`HopController.lookahead_request`; bit-identical either way).
     """
 
     t: float
@@ -221,6 +223,7 @@ class TickOutput:
     error: str
     rejections: tuple[Rejection, ...] = field(default_factory=tuple)
     limit_message: str = ''
+    ik_from_lookahead: bool = False
 
 
 def zmp_margin(zmp_xy: Optional[np.ndarray], polygon_ccw: np.ndarray) -> float:
@@ -256,6 +259,7 @@ class _NextHop:
     start_t: Optional[float]  # None: at the end of the hop in flight
     result: Any  # has .result() -> (plan or None, exception or None, compute time [s])
     serial: int = 0  # names the plan in the lookahead's entries
+    inputs: Optional[tuple] = None  # (start, goal, params, feet) of plan_hop
 
 
 class _Done:
@@ -552,7 +556,8 @@ class HopController:
         """Changes whenever another robot model is adopted (names it in lookahead requests)."""
         return self._robot_serial
 
-    def lookahead_request(self, times: Sequence[float]) -> Optional['LookaheadRequest']:
+    def lookahead_request(self, times: Sequence[float], unplanned: bool = False
+                          ) -> Optional['LookaheadRequest']:
         """What to compute to have the tracking of the coming ticks at ``times`` ahead of time.
 
         The IK and the output limiter of a tick depend only on the tick time, the plan (or the
@@ -569,6 +574,9 @@ class HopController:
 
         Args:
             times: Controller times of the coming ticks, increasing [s].
+            unplanned: Also name the launched next hop before its plan is ready, by the
+                inputs of its plan (for a computer that plans it itself, like the lookahead
+                process; :func:`compute_lookahead` stops there).
 
         Returns:
             The request, or None when there is nothing to compute.
@@ -582,7 +590,7 @@ class HopController:
         times = tuple(float(t) for t in times if t > t_last)
         if not times or self._pending_robot is not None:
             return None
-        segments = self._lookahead_segments(key)
+        segments = self._lookahead_segments(key, unplanned)
         if not segments:
             return None
         return LookaheadRequest(times=times, segments=segments, robot_serial=self._robot_serial,
@@ -633,7 +641,7 @@ class HopController:
             return ('plan', self._plan_serial, self._plan_t0)
         return ('idle', self._reference_serial, self.feet)
 
-    def _lookahead_segments(self, key: tuple) -> tuple:
+    def _lookahead_segments(self, key: tuple, unplanned: bool = False) -> tuple:
         """The segments of the coming ticks, from the segment ``key`` of the chain's last tick.
 
         Returns:
@@ -650,29 +658,33 @@ class HopController:
         if self._plan is not None and serial == self._plan_serial:
             segments = [LookaheadSegment(serial, self._plan_t0, self._plan)]
         elif self._next is not None and serial == self._next.serial:
-            plan = self._ready_plan(self._next)
-            if plan is None:
-                return ()
-            return (LookaheadSegment(serial, key[2], plan),)
+            segment = self._next_segment(self._next, key[2], unplanned)
+            return () if segment is None else (segment,)
         else:
             return ()
         plan = self._plan
         upcoming = self._next
         if upcoming is not None:
-            next_plan = self._ready_plan(upcoming) if upcoming.start_t is None else None
-            if next_plan is not None:
-                segments.append(LookaheadSegment(upcoming.serial, None, next_plan))
+            segment = (self._next_segment(upcoming, None, unplanned)
+                       if upcoming.start_t is None else None)
+            if segment is not None:
+                segments.append(segment)
         elif not self._queue and not self._inputs and self._pending_feet is None:
             segments.append(LookaheadSegment(serial, None, None, plan.end_start_state,
                                              self.feet))
         return tuple(segments)
 
     @staticmethod
-    def _ready_plan(upcoming: _NextHop) -> Any:
-        if not _ready(upcoming.result):
+    def _next_segment(upcoming: _NextHop, t0: Optional[float],
+                      unplanned: bool) -> Optional[LookaheadSegment]:
+        if _ready(upcoming.result):
+            plan, exn, _ = upcoming.result.result()
+            if exn is None and plan is not None:
+                return LookaheadSegment(upcoming.serial, t0, plan)
             return None
-        plan, exn, _ = upcoming.result.result()
-        return plan if exn is None else None
+        if unplanned and upcoming.inputs is not None:
+            return LookaheadSegment(upcoming.serial, t0, inputs=upcoming.inputs)
+        return None
 
     def _take_lookahead(self, t: float) -> Optional['_Tracked']:
         """The precomputed entry of the tick at ``t`` if it is valid (else drop them all)."""
@@ -839,7 +851,7 @@ class HopController:
             future = _Done(lambda: failure)
         self._serial += 1
         self._next = _NextHop(goal, source, None if plan is not None else t + ahead, future,
-                              self._serial)
+                              self._serial, (start, goal, params, feet))
 
     def _start_next_hop(self, t: float, rejections: list[Rejection],
                         errors: list[str]) -> bool:
@@ -893,6 +905,7 @@ class HopController:
 
     def _track(self, t: float, sample: PlanSample, new_plan: bool, errors: list[str],
                rejections: list[Rejection], entry: Optional['_Tracked'] = None) -> TickOutput:
+        ahead = entry is not None
         if entry is None:
             began = time.perf_counter()
             try:
@@ -921,7 +934,8 @@ class HopController:
             ik_converged=entry.converged, ik_iterations=entry.iterations,
             ik_compute_s=entry.ik_s, plan_compute_s=self._plan_compute_s,
             last_plan_t=self._last_plan_t, error='; '.join(errors),
-            rejections=tuple(rejections), limit_message=entry.limit_message)
+            rejections=tuple(rejections), limit_message=entry.limit_message,
+            ik_from_lookahead=ahead)
 
     def _fault_output(self, t: float, error: str, rejections: list[Rejection],
                       ik_s: float = float('nan')) -> TickOutput:
@@ -959,9 +973,11 @@ class LookaheadSegment:
             0 for the start state).
         t0: Controller time of the hop's start [s]; None: at the tick where the segment
             before ends (the first segment of a standing hold: unused).
-        plan: The ``HopPlan``; None for the standing hold.
+        plan: The ``HopPlan``; None for the standing hold, or for a hop whose plan is not
+            ready yet (then ``inputs`` is set).
         reference: The standing hold's state (``StartState``).
         feet: The standing hold's sole geometry.
+        inputs: A hop's ``plan_hop`` arguments (start, goal, params, feet), or None.
     """
 
     serial: int
@@ -969,6 +985,7 @@ class LookaheadSegment:
     plan: Any = None
     reference: Optional[StartState] = None
     feet: Optional[FootGeometry] = None
+    inputs: Optional[tuple] = None
 
 
 @dataclass(frozen=True)
@@ -1023,6 +1040,8 @@ def compute_lookahead(request: LookaheadRequest, robot: Any, solver: Any, limite
                 return entries
             segment = segments[index]
             t0 = t
+        if segment.plan is None and segment.inputs is not None:
+            break  # not planned yet
         if segment.plan is not None:
             key: tuple = ('plan', segment.serial, t0)
         else:
@@ -1041,30 +1060,42 @@ def compute_lookahead(request: LookaheadRequest, robot: Any, solver: Any, limite
     return entries
 
 
-@dataclass(frozen=True)
 class _Tracked:
-    """One tick's tracking: the IK and the limiter at ``t`` (see ``lookahead_job``)."""
+    """One tick's tracking: the IK and the limiter at ``t`` (see ``lookahead_request``).
 
-    t: float
-    key: Any  # ('plan', serial, plan_t0) or ('idle', reference serial, feet); None: in the tick
-    robot_serial: int
-    dt: float
-    limited: bool
-    q_ik_in: np.ndarray
-    q_in: np.ndarray
-    sample: Optional[PlanSample]  # None: the tick samples the plan itself
-    iterations: int
-    converged: bool
-    q_ik: np.ndarray
-    q: np.ndarray
-    v: np.ndarray
-    positions: np.ndarray
-    velocities: np.ndarray
-    limit_message: str
-    residuals: dict
-    residual: float
-    margin: float
-    ik_s: float
+    A plain slotted class (built for every tick, also by ``lookahead.unpack``); never mutated.
+    """
+
+    __slots__ = ('t', 'key', 'robot_serial', 'dt', 'limited', 'q_ik_in', 'q_in', 'sample',
+                 'iterations', 'converged', 'q_ik', 'q', 'v', 'positions', 'velocities',
+                 'limit_message', 'residuals', 'residual', 'margin', 'ik_s')
+
+    def __init__(self, t: float, key: Any, robot_serial: int, dt: float, limited: bool,
+                 q_ik_in: np.ndarray, q_in: np.ndarray, sample: Optional[PlanSample],
+                 iterations: int, converged: bool, q_ik: np.ndarray, q: np.ndarray,
+                 v: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
+                 limit_message: str, residuals: dict, residual: float, margin: float,
+                 ik_s: float) -> None:
+        self.t = t  # tick time [s]
+        self.key = key  # ('plan', serial, plan_t0) or ('idle', reference serial, feet)
+        self.robot_serial = robot_serial
+        self.dt = dt
+        self.limited = limited
+        self.q_ik_in = q_ik_in  # the IK's configuration at the tick before
+        self.q_in = q_in  # the published configuration at the tick before
+        self.sample = sample  # None: the tick samples the plan itself
+        self.iterations = iterations
+        self.converged = converged
+        self.q_ik = q_ik
+        self.q = q
+        self.v = v
+        self.positions = positions
+        self.velocities = velocities
+        self.limit_message = limit_message
+        self.residuals = residuals
+        self.residual = residual
+        self.margin = margin
+        self.ik_s = ik_s
 
 
 class _TrackingError(BcrError):

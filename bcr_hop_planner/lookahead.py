@@ -6,7 +6,9 @@ it. In one Python process that computation would compete with the ticks for the 
 :class:`LookaheadProcess` runs it in a child Python process (``python -m
 bcr_hop_planner.lookahead``, talking over a socket pair): the child rebuilds the robot from its
 URDF text and re-plans each hop from the plan's own inputs (``plan_hop`` is a pure function),
-so only small messages cross. The controller uses an entry only when its inputs are exactly
+so only small messages cross. The child runs at ``SCHED_BATCH``, so that waking it up does not
+preempt the control thread (under full load it falls behind and the ticks compute their IK
+themselves). The controller uses an entry only when its inputs are exactly
 the tick's (see ``HopController.lookahead_request``); the child computes with the same code
 and libraries, and a test checks that the outputs are bit-identical with and without it.
 
@@ -99,14 +101,16 @@ class LookaheadProcess:
         plans = []
         segments = []
         for segment in request.segments:
-            if segment.plan is not None:
+            if segment.plan is not None or segment.inputs is not None:
                 if segment.serial not in self._plans:
                     plan = segment.plan
-                    plans.append((segment.serial, plan.start, plan.goal, plan.params, plan.feet))
+                    inputs = segment.inputs if plan is None else (plan.start, plan.goal,
+                                                                  plan.params, plan.feet)
+                    plans.append((segment.serial, *inputs))
                     self._plans[segment.serial] = True
                     while len(self._plans) > PLANS_KEPT:
                         self._plans.popitem(last=False)
-                segment = replace(segment, plan=PlanRef(segment.serial))
+                segment = LookaheadSegment(segment.serial, segment.t0, PlanRef(segment.serial))
             segments.append(segment)
         try:
             self._conn.send(('job', robot_message, plans, replace(request,
@@ -173,27 +177,33 @@ def pack(entries: list) -> tuple:
 
 
 def unpack(packed: tuple, request: LookaheadRequest, robot: Any) -> list:
-    """The entries of :func:`pack` (``request``: what was asked; ``robot``: its model)."""
+    """The entries of :func:`pack` (``request``: what was asked; ``robot``: its model).
+
+    Vectorised over the entries (a few us each): the node unpacks between its ticks.
+    """
     rows, keys, messages = packed[:3]
-    entries = []
+    if not len(keys):
+        return []
     nq, nv = int(robot.nq), int(robot.nv)
-    joint_v = np.asarray(robot.joint_v_indices)
+    block = np.array(rows[:, _SCALARS:_SCALARS + 2 * nq + nv])
+    block.setflags(write=False)
+    q_iks, qs = block[:, :nq], block[:, nq:2 * nq]
+    vs = block[:, 2 * nq:2 * nq + nv]
+    positions = qs[:, np.asarray(robot.joint_q_indices)]
+    velocities = vs[:, np.asarray(robot.joint_v_indices)]
+    scalars = rows[:, :_SCALARS].tolist()
+    entries = []
     q_ik_in, q_in = request.q_ik, request.q
-    for row, key, message in zip(rows, keys, messages):
-        q_ik = row[_SCALARS:_SCALARS + nq].copy()
-        q = row[_SCALARS + nq:_SCALARS + 2 * nq].copy()
-        v = row[_SCALARS + 2 * nq:_SCALARS + 2 * nq + nv].copy()
-        for array in (q_ik, q, v):
-            array.setflags(write=False)
-        residuals = {name: float(value) for name, value in zip(RESIDUAL_NAMES, row[6:_SCALARS])
-                     if not np.isnan(value)}
+    serial, dt, limited = request.robot_serial, request.dt, request.limited
+    for index, (key, message) in enumerate(zip(keys, messages)):
+        values = scalars[index]
+        residuals = {name: value for name, value in zip(RESIDUAL_NAMES, values[6:])
+                     if value == value}  # NaN: not reported
+        q_ik, q = q_iks[index], qs[index]
         entries.append(_Tracked(
-            t=float(row[0]), key=key, robot_serial=request.robot_serial, dt=request.dt,
-            limited=request.limited, q_ik_in=q_ik_in, q_in=q_in, sample=None,
-            iterations=int(row[1]), converged=bool(row[2]), q_ik=q_ik, q=q, v=v,
-            positions=np.asarray(robot.joint_positions(q), dtype=float),
-            velocities=v[joint_v], limit_message=message, residuals=residuals,
-            residual=float(row[3]), margin=float(row[4]), ik_s=float(row[5])))
+            values[0], key, serial, dt, limited, q_ik_in, q_in, None, int(values[1]),
+            bool(values[2]), q_ik, q, vs[index], positions[index], velocities[index], message,
+            residuals, values[3], values[4], values[5]))
         q_ik_in, q_in = q_ik, q
     return entries
 
@@ -254,6 +264,14 @@ def serve(conn: Connection) -> None:
 def main(argv: Optional[list[str]] = None) -> int:
     """Entry point of the child process: ``python -m bcr_hop_planner.lookahead <fd>``."""
     argv = sys.argv[1:] if argv is None else argv
+    try:
+        # SCHED_BATCH: waking up (a request arrives), a SCHED_OTHER child preempts the control
+        # thread on its core for ~1.6 ms (measured: 30 of 30 slow sends in 4 s at 1 kHz, 0
+        # with SCHED_BATCH, which has no wake-up preemption; SCHED_IDLE also has none but
+        # starves under load: 9 % of the ticks served in bench_node, vs ~95 %).
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except (AttributeError, OSError):  # not Linux
+        pass
     from bcr_hop_planner import lookahead  # not __main__: PlanRef must be the package's class
     lookahead.serve(Connection(int(argv[0])))
     return 0

@@ -60,8 +60,9 @@ TRAJECTORY_SAMPLES_PER_TICK = 3  # the markers are complete 20 ticks after a pla
 DEFERRED_SLACK_S = 4e-4  # wall mode: deferred work runs if this much of the period is left [s]
 MAX_DEFERRED = 4  # deferred diagnostics waiting at most (more are dropped)
 GATE_LEAD_NS = 250_000  # wall mode: the plan worker is parked this long before a tick [ns]
-LOOKAHEAD_TICKS = 40  # wall mode: the worker keeps the tracking of this many ticks computed ahead
-LOOKAHEAD_CHUNK = 8  # ticks per lookahead job
+LOOKAHEAD_TICKS = 60  # wall mode: the tracking of up to this many ticks is computed ahead
+LOOKAHEAD_CHUNK = 20  # ticks per lookahead request
+LOOKAHEAD_SLACK_S = 5e-4  # wall mode: the lookahead is fed if this much of the period is left [s]
 SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock')
 
 
@@ -111,7 +112,7 @@ class HopPlannerNode(Node):
         self._last_start: Optional[float] = None
         self._late_ticks = 0
         self._timing_log_path = str(self.get_parameter('timing_log_path').value)
-        self._timing_log: list[tuple[int, float, float, float]] = []
+        self._timing_log: list[tuple[int, float, float, float, int, int]] = []
         self._last_error = ''
         self._last_rejection = ''
         self._last_rejection_ns: Optional[int] = None
@@ -120,7 +121,7 @@ class HopPlannerNode(Node):
         self._worker = worker
         self._worker_polylines: Optional[tuple] = None  # (plan, (COM, ZMP)) from the worker
         self._deferred: list = []  # (function, args) run after the tick's outputs are out
-        self._lookahead_future: Any = None
+        self._lookahead: Any = None  # LookaheadProcess (wall clock, parameter lookahead)
 
         self.pub_joint_states = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_markers = self.create_publisher(MarkerArray, 'zmp_markers', 10)
@@ -167,6 +168,12 @@ class HopPlannerNode(Node):
                 Clock, '/clock', self.clock_callback,
                 QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
         else:
+            if config.lookahead:
+                from bcr_hop_planner.lookahead import LookaheadProcess
+                try:
+                    self._lookahead = LookaheadProcess(config.ik_weights)
+                except BcrError as exn:
+                    self.get_logger().warning(f'lookahead off: {exn}')
             self._thread = threading.Thread(target=self._control_loop, name='bcr_control',
                                             daemon=True)
             self._thread.start()
@@ -378,7 +385,10 @@ class HopPlannerNode(Node):
                     if next_target - time.monotonic_ns() > DEFERRED_SLACK_S * NS_PER_S:
                         function, args = self._deferred.pop(0)
                         function(*args)
-                self._feed_lookahead(k)
+                if self._lookahead is not None:
+                    next_target = t0_mono + ((k + 1) * NS_PER_S) // self._rate
+                    if next_target - time.monotonic_ns() > LOOKAHEAD_SLACK_S * NS_PER_S:
+                        self._feed_lookahead(k)
             except Exception as exn:  # noqa: BLE001 - never stop publishing
                 if not self.context.ok():
                     worker.release()
@@ -389,33 +399,32 @@ class HopPlannerNode(Node):
             k += 1
 
     def _feed_lookahead(self, k: int) -> None:
-        """Wall clock: hand the worker's lookahead to the controller; start the next job.
+        """Wall clock: take the lookahead's answer if it is back, else send the next request.
 
-        The worker computes the IK and the limiter of the coming ticks between the ticks
-        (``HopController.lookahead_job``), so that a tick mostly only publishes; the
+        A child process (:class:`bcr_hop_planner.lookahead.LookaheadProcess`) computes the IK
+        and the limiter of the coming ticks, so that a tick mostly only publishes; the
         controller uses an entry only when it is bit-identical to what the tick would compute.
+        One of the two per call (each takes 0.1-0.3 ms), in the slack after a tick.
         """
-        future = self._lookahead_future
-        if future is not None:
-            if not future.done():
-                return
-            self._lookahead_future = None
-            try:
-                entries = future.result()
-            except Exception as exn:  # noqa: BLE001 - the ticks compute it themselves
-                self._last_error = f'lookahead: {type(exn).__name__}: {exn}'
-                entries = []
-            with self._lock:
-                self.controller.add_lookahead(entries)
+        process = self._lookahead
+        if process.busy:
+            entries = process.poll()
+            if entries is not None:
+                with self._lock:
+                    self.controller.add_lookahead(entries)
+                if process.last_error:
+                    self._last_error = f'lookahead: {process.last_error}'
+            return
         with self._lock:
             depth = self.controller.lookahead_depth
-            if depth >= LOOKAHEAD_TICKS:
+            if depth >= LOOKAHEAD_TICKS - LOOKAHEAD_CHUNK:
                 return
-            times = [self._controller_time(self.tick_stamp_ns(k + 1 + depth + i))
-                     for i in range(LOOKAHEAD_CHUNK)]
-            job = self.controller.lookahead_job(times)
-        if job is not None:
-            self._lookahead_future = self._worker.submit_background(job)
+            request = self.controller.lookahead_request(
+                [self._controller_time(self.tick_stamp_ns(k + 1 + depth + i))
+                 for i in range(LOOKAHEAD_CHUNK)], unplanned=True)
+            robot = self.controller.robot
+        if request is not None:
+            process.submit(request, robot)
 
     def run_tick(self, k: int, lateness_s: float) -> TickOutput:
         """Step the controller for tick ``k`` and publish everything stamped ``t_k``.
@@ -442,7 +451,8 @@ class HopPlannerNode(Node):
         if lateness_s + compute_s > 1.0 / self._rate:
             self._late_ticks += 1
         if self._timing_log_path:
-            self._timing_log.append((k, time.monotonic() - compute_s, lateness_s, compute_s))
+            self._timing_log.append((k, time.monotonic() - compute_s, lateness_s, compute_s,
+                                     int(out.ik_from_lookahead), int(out.new_plan)))
         if self.ticks % self.config.diagnostics_every_ticks == 0:
             if self.use_sim_time:  # lockstep: out with the tick (drivers may wait for it)
                 self._publish_diagnostics(out, stamp_ns)
@@ -543,15 +553,16 @@ class HopPlannerNode(Node):
     def write_timing_log(self) -> None:
         """Write the per-tick timing as CSV, if enabled.
 
-        Columns: k, start (CLOCK_MONOTONIC) [s], lateness [s], compute [s].
+        Columns: k, start (CLOCK_MONOTONIC) [s], lateness [s], compute [s], whether the IK
+        came from the lookahead (0/1), whether a hop started at this tick (0/1).
         """
         if not self._timing_log_path:
             return
         with open(self._timing_log_path, 'w', encoding='utf-8') as stream:
             stream.write(f'# control_rate_hz={self._rate}\n'
-                         'k,start_monotonic_s,lateness_s,compute_s\n')
-            for k, start_s, lateness_s, compute_s in self._timing_log:
-                stream.write(f'{k},{start_s!r},{lateness_s!r},{compute_s!r}\n')
+                         'k,start_monotonic_s,lateness_s,compute_s,ik_from_lookahead,new_plan\n')
+            for k, start_s, lateness_s, compute_s, ahead, new_plan in self._timing_log:
+                stream.write(f'{k},{start_s!r},{lateness_s!r},{compute_s!r},{ahead},{new_plan}\n')
 
     def set_executor_priority(self) -> None:
         """Give the calling (executor) thread SCHED_FIFO ``realtime_priority - 1``, if set.
@@ -573,6 +584,8 @@ class HopPlannerNode(Node):
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
         self._worker.close()
+        if self._lookahead is not None:
+            self._lookahead.close()
         try:
             self.write_timing_log()
         except OSError as exn:
@@ -601,29 +614,10 @@ class PlanWorker:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='bcr_plan')
         self._open = threading.Event()
         self._open.set()
-        self._count_lock = threading.Lock()
-        self._plans_waiting = 0
 
     def submit(self, job: Any) -> Any:
         """Run ``job()`` in the worker; return its ``concurrent.futures.Future``."""
-        with self._count_lock:
-            self._plans_waiting += 1
-        return self._pool.submit(self._run_plan, job)
-
-    def submit_background(self, job: Any) -> Any:
-        """Run ``job(should_stop)``, which must return early when ``should_stop()`` is True.
-
-        ``should_stop()`` is True while a job of :meth:`submit` waits: the plans go first.
-        """
-        return self._pool.submit(self._run, lambda: job(self._plan_waiting))
-
-    def _plan_waiting(self) -> bool:
-        return self._plans_waiting > 0
-
-    def _run_plan(self, job: Any) -> Any:
-        with self._count_lock:
-            self._plans_waiting -= 1
-        return self._run(job)
+        return self._pool.submit(self._run, job)
 
     def hold(self) -> None:
         """Park the worker at its next call (until :meth:`release`)."""

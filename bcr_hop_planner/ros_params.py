@@ -188,6 +188,10 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('realtime_priority', 0, '-', 'wall clock: SCHED_FIFO priority of the control '
               'thread (1-99; needs CAP_SYS_NICE or an rtprio limit); 0 = default scheduler',
               0, 99, True),
+    ParamSpec('lookahead', True, '-', 'wall clock: a helper process computes the IK of the '
+              'coming ticks ahead (outputs bit-identical to computing them in the tick, which '
+              'is then mostly publishing); false = every tick computes its IK itself',
+              read_only=True),
     ParamSpec('start.x', 0.0, 'm', 'initial feet midpoint x in the world frame',
               -1000.0, 1000.0, True),
     ParamSpec('start.y', 0.0, 'm', 'initial feet midpoint y in the world frame',
@@ -219,6 +223,7 @@ class NodeConfig:
         start: Initial standing state.
         timing_log_path: Per-tick timing CSV written at shutdown ('' = off).
         realtime_priority: SCHED_FIFO priority of the control thread (0 = off).
+        lookahead: Wall clock: compute the IK of the coming ticks in a helper process.
         ik_weights: Weights and iteration settings of the IK.
     """
 
@@ -233,6 +238,7 @@ class NodeConfig:
     timing_log_path: str = ''
     realtime_priority: int = 0
     ik_weights: IkWeights = IkWeights()
+    lookahead: bool = True
 
     @property
     def diagnostics_every_ticks(self) -> int:
@@ -296,7 +302,7 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     return NodeConfig(params, feet, settings, int(rate), world_frame,
                       str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start,
                       str(merged['timing_log_path']), int(merged['realtime_priority']),
-                      ik_weights)
+                      ik_weights, bool(merged['lookahead']))
 
 
 def declare_parameters(node: Any) -> NodeConfig:

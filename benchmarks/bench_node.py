@@ -46,7 +46,8 @@ def _pct(values: np.ndarray, p: float) -> float:
 
 
 def run_rate(rate: int, seconds: float, warmup: float, domain: int,
-             realtime_priority: int = 0, params: tuple[str, ...] = ()) -> dict[str, float]:
+             realtime_priority: int = 0, params: tuple[str, ...] = (),
+             keep_log: str = '') -> dict[str, float]:
     """Run the node at ``rate`` Hz while hopping; return the measured numbers."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -125,12 +126,16 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int,
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
-    data = np.loadtxt(log.name, delimiter=',', skiprows=2).reshape(-1, 4)
-    os.unlink(log.name)
+    data = np.loadtxt(log.name, delimiter=',', skiprows=2).reshape(-1, 6)
+    if keep_log:
+        kept = os.path.join(keep_log, f'ticks_{rate}hz_rt{realtime_priority}.csv')
+        os.replace(log.name, kept)
+    else:
+        os.unlink(log.name)
     dt = 1.0 / rate
     # the measurement window, on CLOCK_MONOTONIC (shared by both processes)
     window = (data[:, 1] >= measured_from) & (data[:, 1] < measured_from + seconds)
-    k, start_times, lateness, compute = data[window].T
+    k, start_times, lateness, compute, ahead, _ = data[window].T
     periods = np.diff(start_times)
     jitter = np.abs(periods - dt)
     receive = np.array([t for t in arrivals if t >= measured_from])
@@ -157,6 +162,9 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int,
         'hops_completed': int(last_diagnostics.get('hops_completed', -1)),
         'ticks_skipped': int(last_diagnostics.get('ticks_skipped', -1)),
         'last_plan_compute_ms': float(last_diagnostics.get('plan_compute_ms', 'nan')),
+        'lookahead_fraction': float(ahead.mean()) if ahead.size else float('nan'),
+        'late_with_lookahead_fraction': float(((~on_time) & (ahead > 0)).mean())
+        if ahead.size else float('nan'),
     }
 
 
@@ -171,6 +179,8 @@ def main() -> int:
                         help='extra node parameter (repeatable), e.g. plan_ahead_s:=0.0')
     parser.add_argument('--realtime-priority', type=int, nargs='+', default=[0],
                         help='SCHED_FIFO priorities of the control thread to run (0 = off)')
+    parser.add_argument('--keep-log', default='', metavar='DIR',
+                        help="keep each run's per-tick CSV (timing_log_path) in DIR")
     args = parser.parse_args()
     domain = random.randint(5, 95)
     os.environ.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
@@ -178,7 +188,8 @@ def main() -> int:
     print(f'planner_node benchmark: {os.cpu_count()} CPUs, ROS_DOMAIN_ID={domain}, '
           f'{args.seconds} s measured after {args.warmup} s warm-up, hopping continuously; '
           f'load average before: {os.getloadavg()[0]:.2f}')
-    results = [run_rate(rate, args.seconds, args.warmup, domain, priority, tuple(args.param))
+    results = [run_rate(rate, args.seconds, args.warmup, domain, priority, tuple(args.param),
+                        args.keep_log)
                for priority in args.realtime_priority for rate in args.rates]
     keys = list(results[0])
     width = max(len(key) for key in keys)

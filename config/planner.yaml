@@ -15,6 +15,7 @@
     diagnostics_rate_hz: 10.0  # [Hz] rate of /diagnostics (every round(control_rate_hz / diagnostics_rate_hz) ticks)
     timing_log_path: ''  # [-] benchmarks: write every tick's timing (k, lateness, compute time) as CSV to this file at shutdown; empty = off
     realtime_priority: 0  # [-] wall clock: SCHED_FIFO priority of the control thread (1-99; needs CAP_SYS_NICE or an rtprio limit); 0 = default scheduler
+    lookahead: true  # [-] wall clock: a helper process computes the IK of the coming ticks ahead (outputs bit-identical to computing them in the tick, which is then mostly publishing); false = every tick computes its IK itself
     start:
       x: 0.0  # [m] initial feet midpoint x in the world frame
       y: 0.0  # [m] initial feet midpoint y in the world frame
