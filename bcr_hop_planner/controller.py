@@ -1123,7 +1123,7 @@ def _compute_tracking(t: float, key: Any, sample: PlanSample, solver: Any, limit
     if q.shape != q_prev.shape or v.shape != (nv,):
         raise _TrackingError(f'IK returned q of shape {q.shape} and v of shape {v.shape}, '
                              f'expected {q_prev.shape} and {(nv,)}')
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+    if not (np.isfinite(q).all() and np.isfinite(v).all()):
         raise _TrackingError('IK returned a non-finite configuration')
     q_ik = q
     limit_message = ''

@@ -260,7 +260,7 @@ class WeightedIk:
         if q.shape[0] != self.robot.nq:
             raise IkError(f'q_prev must have nq={self.robot.nq} entries, got {q.shape[0]}')
         if not np.abs(q).max() <= MAX_ABS_INPUT:  # also False for NaN (no warning)
-            if not np.all(np.isfinite(q)):
+            if not np.isfinite(q).all():
                 raise IkError(f'q_prev must be finite, got q_prev={q.tolist()}')
             raise IkError(f'q_prev entries must be within +-{MAX_ABS_INPUT:g}, got '
                           f'q_prev={q.tolist()}')

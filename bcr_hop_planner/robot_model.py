@@ -174,7 +174,7 @@ class RobotModel:
         v_idx = np.array([model.joints[i].idx_v for i in ids], dtype=int)
         lower = np.array(model.lowerPositionLimit)[q_idx]
         upper = np.array(model.upperPositionLimit)[q_idx]
-        if np.any(~np.isfinite(lower)) or np.any(~np.isfinite(upper)) or np.any(lower > upper):
+        if np.any(~np.isfinite(lower)) or np.any(~np.isfinite(upper)) or (lower > upper).any():
             raise ModelError(f'joint position limits must be finite with lower <= upper, got '
                              f'{lower.tolist()=} {upper.tolist()=}')
         if config.reference_posture is None:
@@ -222,7 +222,7 @@ class RobotModel:
         array = np.asarray(q, dtype=float).reshape(-1)
         if array.shape != (self.nq,):
             raise ModelError(f'{name} must have nq={self.nq} entries, got {array.shape[0]}')
-        if not np.all(np.isfinite(array)):
+        if not np.isfinite(array).all():
             raise ModelError(f'{name} must be finite, got {name}={array.tolist()}')
         return array
 

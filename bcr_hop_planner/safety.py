@@ -131,10 +131,10 @@ class OutputLimiter:
         except (TypeError, ValueError) as exn:
             raise UnsafeOutputError(f'q_prev must be {self._nq} numbers, got {q_prev!r}') \
                 from exn
-        if q.shape != (self._nq,) or not np.all(np.isfinite(q)):
+        if q.shape != (self._nq,) or not np.isfinite(q).all():
             raise UnsafeOutputError(f'q_prev must be {self._nq} finite numbers (the last safe '
                                     f'command), got shape {q.shape} q_prev={q.tolist()}')
-        norm = float(np.linalg.norm(q[3:7]))
+        norm = math.sqrt(float(q[3:7] @ q[3:7]))
         if not norm > 1e-6:
             raise UnsafeOutputError(f'q_prev base quaternion is degenerate: {q[3:7].tolist()}')
         if abs(norm - 1.0) > 1e-12:
@@ -148,10 +148,10 @@ class OutputLimiter:
             return None, f'q_new is not numeric ({type(q_new).__name__}): holding q_prev'
         if q.shape != (self._nq,):
             return None, f'q_new has {q.shape[0]} entries, expected nq={self._nq}: holding q_prev'
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             bad = np.flatnonzero(~np.isfinite(q)).tolist()
             return None, f'q_new is not finite at indices {bad}: holding q_prev'
-        norm = float(np.linalg.norm(q[3:7]))
+        norm = math.sqrt(float(q[3:7] @ q[3:7]))
         if abs(norm - 1.0) > 0.1:
             return None, f'q_new base quaternion has norm {norm:.3g}: holding q_prev'
         if abs(norm - 1.0) > 1e-12:
@@ -180,7 +180,7 @@ class OutputLimiter:
             raise UnsafeOutputError(f'dt must be a finite time step > 0 s, got {dt=}')
         dt = float(dt)
         joints_prev = prev[self._joint_q]
-        prev_clamped = bool(np.any(joints_prev < self._lower) or np.any(joints_prev > self._upper))
+        prev_clamped = bool((joints_prev < self._lower).any() or (joints_prev > self._upper).any())
         messages = []
         if prev_clamped:
             prev[self._joint_q] = np.clip(joints_prev, self._lower, self._upper)
@@ -195,7 +195,7 @@ class OutputLimiter:
                                      '; '.join(messages))
         step = np.asarray(pin.difference(self._model, prev, new), dtype=float)
         joint_step = step[self._joint_v]
-        ratio = float(np.max(np.abs(joint_step) / (self._velocity_limit * dt)))
+        ratio = float((np.abs(joint_step) / (self._velocity_limit * dt)).max())
         scale = 1.0
         if not math.isfinite(ratio):  # cannot happen with finite inputs; be safe anyway
             prev.setflags(write=False)
@@ -220,7 +220,7 @@ class OutputLimiter:
             clamped = tuple(name for name, flag in zip(self._names, over) if flag)
             messages.append(f'clamped into the position limits: {list(clamped)}')
         velocity = np.asarray(pin.difference(self._model, prev, q), dtype=float) / dt
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(velocity))):
+        if not (np.isfinite(q).all() and np.isfinite(velocity).all()):
             prev.setflags(write=False)
             velocity = np.zeros(self._nv)
             velocity.setflags(write=False)
@@ -246,10 +246,10 @@ class OutputLimiter:
         q_prev = np.asarray(q_prev, dtype=float).reshape(-1)
         if q.shape != (self._nq,) or q_prev.shape != (self._nq,):
             return False
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(q_prev))):
+        if not (np.isfinite(q).all() and np.isfinite(q_prev).all()):
             return False
         joints = q[self._joint_q]
-        if np.any(joints < self._lower) or np.any(joints > self._upper):
+        if (joints < self._lower).any() or (joints > self._upper).any():
             return False
         step = np.asarray(pin.difference(self._model, q_prev, q))[self._joint_v]
         return bool(np.all(np.abs(step) <= self._velocity_limit * dt * (1.0 + rtol) + 1e-12))
@@ -370,7 +370,7 @@ def check_joint_states(robot: RobotModel, stamps_s: Sequence[float],
         full = np.empty(len(robot.joint_names))
         full[order] = p
         t = float(stamps_s[k])
-        if not np.all(np.isfinite(full)) or not math.isfinite(t):
+        if not np.isfinite(full).all() or not math.isfinite(t):
             for j in np.flatnonzero(~np.isfinite(full)):
                 violations.append(Violation(k, robot.joint_names[j], 'nan', float(full[j]),
                                             float('nan')))
@@ -391,7 +391,7 @@ def check_joint_states(robot: RobotModel, stamps_s: Sequence[float],
             else:
                 full_v = np.empty(len(robot.joint_names))
                 full_v[order] = reported
-                if not np.all(np.isfinite(full_v)):
+                if not np.isfinite(full_v).all():
                     for j in np.flatnonzero(~np.isfinite(full_v)):
                         violations.append(Violation(k, robot.joint_names[j], 'nan',
                                                     float(full_v[j]), float('nan')))
@@ -411,7 +411,7 @@ def check_joint_states(robot: RobotModel, stamps_s: Sequence[float],
                 for j in np.flatnonzero(ratio > 1.0 + velocity_rtol):
                     violations.append(Violation(k, robot.joint_names[j], 'velocity',
                                                 float(delta[j] / elapsed), float(vmax[j])))
-            elif np.any(delta > position_tolerance):
+            elif (delta > position_tolerance).any():
                 j = int(np.argmax(delta))
                 violations.append(Violation(k, robot.joint_names[j], 'velocity', math.inf,
                                             float(vmax[j])))
