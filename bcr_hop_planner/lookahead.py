@@ -22,6 +22,7 @@ from dataclasses import replace
 from multiprocessing.connection import Connection
 import os
 import pickle
+import signal
 import socket
 import subprocess
 import sys
@@ -79,6 +80,17 @@ class LookaheadProcess:
         self._pending: Optional[tuple[LookaheadRequest, Any]] = None
         self.requests_sent = 0
         self.last_error = ''  # what the child reported with its last answer
+
+    @property
+    def pid(self) -> int:
+        """Process id of the child."""
+        return self._process.pid
+
+    @property
+    def state(self) -> str:
+        """``'running'``, or ``'stopped (exit code N)'`` (then nothing more is computed)."""
+        code = self._process.poll()
+        return 'running' if code is None else f'stopped (exit code {code})'
 
     @property
     def busy(self) -> bool:
@@ -264,6 +276,9 @@ def serve(conn: Connection) -> None:
 def main(argv: Optional[list[str]] = None) -> int:
     """Entry point of the child process: ``python -m bcr_hop_planner.lookahead <fd>``."""
     argv = sys.argv[1:] if argv is None else argv
+    # Ctrl-C in a terminal reaches the whole process group: the node stops the child itself
+    # (and the child stops at EOF if the node dies).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         # SCHED_BATCH: waking up (a request arrives), a SCHED_OTHER child preempts the control
         # thread on its core for ~1.6 ms (measured: 30 of 30 slow sends in 4 s at 1 kHz, 0

@@ -122,6 +122,7 @@ class HopPlannerNode(Node):
         self._worker_polylines: Optional[tuple] = None  # (plan, (COM, ZMP)) from the worker
         self._deferred: list = []  # (function, args) run after the tick's outputs are out
         self._lookahead: Any = None  # LookaheadProcess (wall clock, parameter lookahead)
+        self._lookahead_stopped = False
 
         self.pub_joint_states = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_markers = self.create_publisher(MarkerArray, 'zmp_markers', 10)
@@ -407,6 +408,8 @@ class HopPlannerNode(Node):
         One of the two per call (each takes 0.1-0.3 ms), in the slack after a tick.
         """
         process = self._lookahead
+        if self._lookahead_stopped:
+            return
         if process.busy:
             entries = process.poll()
             if entries is not None:
@@ -423,8 +426,12 @@ class HopPlannerNode(Node):
                 [self._controller_time(self.tick_stamp_ns(k + 1 + depth + i))
                  for i in range(LOOKAHEAD_CHUNK)], unplanned=True)
             robot = self.controller.robot
-        if request is not None:
-            process.submit(request, robot)
+        if request is not None and not process.submit(request, robot):
+            state = process.state
+            if state != 'running':  # the child died: the ticks compute their IK themselves
+                self._lookahead_stopped = True
+                self.get_logger().error(f'lookahead process {state}: every tick computes its '
+                                        f'IK itself from now on')
 
     def run_tick(self, k: int, lateness_s: float) -> TickOutput:
         """Step the controller for tick ``k`` and publish everything stamped ``t_k``.
@@ -534,6 +541,7 @@ class HopPlannerNode(Node):
             'com_estimates_rejected': controller.com_estimates_rejected,
             'last_error': self._last_error, 'output_limited': out.limit_message,
             'ticks': self.ticks, 'ticks_from_lookahead': controller.lookahead_hits,
+            'lookahead': 'off' if self._lookahead is None else self._lookahead.state,
             'ticks_late': self._late_ticks, 'ticks_skipped': self.ticks_skipped,
             'control_rate_hz': self._rate, 'sim_time': self.use_sim_time,
             **{key: value for key, value in self.timing_summary().items()},

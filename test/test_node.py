@@ -331,3 +331,62 @@ def test_no_published_command_float_is_nan_or_inf_while_hopping(context):
                 assert np.all(np.isfinite(values)), marker.ns
     finally:
         run.close()
+
+
+def _hop_in_wall_clock(node, hops: int) -> None:
+    with node._lock:
+        node.controller.push_goals([rm.goal_from_pose(p) for p in rm.goal_poses(
+            [(0.03 * ((k + 1) % 2), 0.0, 0.0) for k in range(hops)])])
+    deadline = time.monotonic() + TIMEOUT_S
+    while node.controller.hops_completed < hops and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert node.controller.hops_completed == hops
+    assert sum(node.controller.rejection_counts.values()) == 0
+
+
+def test_in_wall_clock_mode_the_lookahead_process_computes_most_ticks(context):
+    """The child process computes the IK of most ticks (bit-identity: test_controller), it is
+    reported in /diagnostics, and it ends with the node."""
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('control_rate_hz', value=200)])
+    process = node._lookahead
+    try:
+        assert process is not None and process.state == 'running'
+        ticks0 = node.ticks
+        _hop_in_wall_clock(node, 2)
+        hop_ticks = node.ticks - ticks0
+        assert node.controller.lookahead_hits > 0.5 * hop_ticks, (node.controller.lookahead_hits,
+                                                                  hop_ticks)
+        with node._lock:
+            out = node.controller.step(node._controller_time(node.last_tick_stamp_ns) + 1.0)
+        values = {kv.key: kv.value for kv in node._diagnostics(out, 0).status[0].values}
+        assert values['lookahead'] == 'running'
+        assert int(values['ticks_from_lookahead']) == node.controller.lookahead_hits
+    finally:
+        node.destroy_node()
+    assert process.state.startswith('stopped')
+
+
+def test_if_the_lookahead_process_dies_the_ticks_compute_their_ik_and_say_so(context):
+    import os
+    import signal
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('control_rate_hz', value=200)])
+    try:
+        os.kill(node._lookahead.pid, signal.SIGKILL)
+        ticks0, hits0 = node.ticks, node.controller.lookahead_hits
+        _hop_in_wall_clock(node, 2)
+        assert node.ticks - ticks0 >= 2 * HopParams().T * 200
+        assert node.controller.lookahead_hits == hits0
+        assert node._lookahead.state == 'stopped (exit code -9)' and node._lookahead_stopped
+    finally:
+        node.destroy_node()
+
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('control_rate_hz', value=200), Parameter('lookahead', value=False)])
+    try:
+        assert node._lookahead is None
+        _hop_in_wall_clock(node, 1)
+        assert node.controller.lookahead_hits == 0
+    finally:
+        node.destroy_node()
