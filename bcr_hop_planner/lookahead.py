@@ -52,12 +52,14 @@ class LookaheadProcess:
 
     Args:
         weights: The controller's ``IkWeights``.
+        robot: The robot to load at once (so that the first request does not wait for it),
+            with its ``HopController.robot_serial``; or None.
 
     Raises:
         BcrError: The child process cannot be started.
     """
 
-    def __init__(self, weights: Any) -> None:
+    def __init__(self, weights: Any, robot: Any = None, robot_serial: int = 0) -> None:
         parent, child = socket.socketpair()
         env = dict(os.environ)
         env['PYTHONPATH'] = os.pathsep.join(
@@ -74,8 +76,13 @@ class LookaheadProcess:
         child.close()
         self._socket = parent
         self._conn = Connection(os.dup(parent.fileno()))
-        self._conn.send(('weights', weights))
         self._robot_serial: Optional[int] = None
+        self._ready = False  # the child has imported everything (and loaded the robot)
+        robot_message = None
+        if robot is not None and getattr(robot, 'urdf_xml', None) is not None:
+            robot_message = (robot_serial, robot.urdf_xml, robot.config)
+            self._robot_serial = robot_serial
+        self._conn.send(('init', weights, robot_message))
         self._plans: OrderedDict[int, bool] = OrderedDict()
         self._pending: Optional[tuple[LookaheadRequest, Any]] = None
         self.requests_sent = 0
@@ -88,9 +95,23 @@ class LookaheadProcess:
 
     @property
     def state(self) -> str:
-        """``'running'``, or ``'stopped (exit code N)'`` (then nothing more is computed)."""
+        """``'starting'``, ``'running'``, or ``'stopped (exit code N)'`` (for good)."""
         code = self._process.poll()
-        return 'running' if code is None else f'stopped (exit code {code})'
+        if code is not None:
+            return f'stopped (exit code {code})'
+        if not self._ready:
+            self._take_ready()
+        return 'running' if self._ready else 'starting'
+
+    def _take_ready(self) -> None:
+        try:
+            if self._conn.poll():
+                reply = self._conn.recv_bytes()
+                self._ready = reply in (b'ready', b'ready-norobot')
+                if reply == b'ready-norobot':
+                    self._robot_serial = None  # sent again with the first request
+        except (OSError, EOFError):
+            pass
 
     @property
     def busy(self) -> bool:
@@ -100,10 +121,15 @@ class LookaheadProcess:
     def submit(self, request: LookaheadRequest, robot: Any) -> bool:
         """Send ``request`` (robot: the one of ``request.robot_serial``); False if not sent.
 
-        Not sent while busy, or for a robot without URDF text (the child cannot rebuild it).
+        Not sent while busy, while the child is starting, or for a robot without URDF text
+        (the child cannot rebuild it).
         """
         if self._pending is not None or self._process.poll() is not None:
             return False
+        if not self._ready:
+            self._take_ready()
+            if not self._ready:
+                return False
         robot_message = None
         if request.robot_serial != self._robot_serial:
             if getattr(robot, 'urdf_xml', None) is None:
@@ -222,6 +248,9 @@ def unpack(packed: tuple, request: LookaheadRequest, robot: Any) -> list:
 
 def serve(conn: Connection) -> None:
     """The child's loop: answer each request with its packed entries until ``None`` or EOF."""
+    import osqp  # noqa: F401 - imported by the planner on its first constrained hop
+    from scipy import sparse  # noqa: F401
+
     from bcr_hop_planner.ik import WeightedIk
     from bcr_hop_planner.planner import plan_hop
     from bcr_hop_planner.robot_model import load_robot
@@ -230,6 +259,12 @@ def serve(conn: Connection) -> None:
     weights = None
     tools: Optional[tuple] = None  # (robot, solver, limiter)
     plans: OrderedDict[int, Any] = OrderedDict()
+
+    def load(robot_message: tuple) -> tuple:
+        _, urdf_xml, config = robot_message
+        robot = load_robot(urdf_xml=urdf_xml, config=config)
+        return (robot, WeightedIk(robot, weights), OutputLimiter(robot))
+
     while True:
         try:
             message = conn.recv()
@@ -237,16 +272,23 @@ def serve(conn: Connection) -> None:
             return
         if message is None:
             return
-        if message[0] == 'weights':
-            weights = message[1]
+        if message[0] == 'init':
+            _, weights, robot_message = message
+            reply = b'ready'
+            if robot_message is not None:
+                try:
+                    tools = load(robot_message)
+                except Exception:  # noqa: BLE001 - sent again with the first request
+                    tools, reply = None, b'ready-norobot'
+            conn.send_bytes(reply)
+            continue
+        if message[0] != 'job':
             continue
         _, robot_message, new_plans, request = message
         entries: list = []
         try:
             if robot_message is not None:
-                _, urdf_xml, config = robot_message
-                robot = load_robot(urdf_xml=urdf_xml, config=config)
-                tools = (robot, WeightedIk(robot, weights), OutputLimiter(robot))
+                tools = load(robot_message)
                 plans.clear()
             for serial, start, goal, params, feet in new_plans:
                 try:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 import gc
+import math
 import os
 import sys
 import threading
@@ -60,6 +61,9 @@ TRAJECTORY_SAMPLES_PER_TICK = 3  # the markers are complete 20 ticks after a pla
 DEFERRED_SLACK_S = 4e-4  # wall mode: deferred work runs if this much of the period is left [s]
 MAX_DEFERRED = 4  # deferred diagnostics waiting at most (more are dropped)
 GATE_LEAD_NS = 250_000  # wall mode: the plan worker is parked this long before a tick [ns]
+GOAL_SLACK_S = 4e-4  # wall mode: goals are taken in until this much of the period is left [s]
+GC_SLACK_NS = (300_000, 1_500_000, 5_000_000)  # wall mode: slack a GC generation needs [ns]
+GC_FORCE_FACTOR = 20  # collect anyway when this many times the threshold is waiting
 LOOKAHEAD_TICKS = 60  # wall mode: the tracking of up to this many ticks is computed ahead
 LOOKAHEAD_CHUNK = 20  # ticks per lookahead request
 LOOKAHEAD_SLACK_S = 5e-4  # wall mode: the lookahead is fed if this much of the period is left [s]
@@ -82,6 +86,7 @@ class HopPlannerNode(Node):
         config = ros_params.declare_parameters(self)
         from bcr_hop_planner.robot_model import default_robot, load_robot
         robot = load_robot(urdf_path=config.urdf_path) if config.urdf_path else default_robot()
+        _warm_up_planner()
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         # The hop plans (1-2 ms each) run in this worker, launched plan_ahead_s before the hop
         # boundary, so that no tick pays for one (the tick that starts the hop waits for it).
@@ -123,6 +128,10 @@ class HopPlannerNode(Node):
         self._deferred: list = []  # (function, args) run after the tick's outputs are out
         self._lookahead: Any = None  # LookaheadProcess (wall clock, parameter lookahead)
         self._lookahead_stopped = False
+        self._log_state: dict[str, tuple[float, int]] = {}  # key: (last logged, held back)
+        self._manage_gc = False
+        self._gc_threshold = 700
+        self.gc_collections = [0, 0, 0]  # by generation, run by the control thread
 
         self.pub_joint_states = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_markers = self.create_publisher(MarkerArray, 'zmp_markers', 10)
@@ -154,8 +163,20 @@ class HopPlannerNode(Node):
                 Odometry, self.resolve_topic_name('com_state'), _ignore,
                 QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                            reliability=ReliabilityPolicy.BEST_EFFORT))
-        self.create_subscription(PoseStamped, 'hop_goal', self.hop_goal_callback, goal_qos)
-        self.create_subscription(PoseArray, 'hop_goals', self.hop_goals_callback, goal_qos)
+        self._goal_subscriptions: list = []
+        if self.use_sim_time:
+            self.create_subscription(PoseStamped, 'hop_goal', self.hop_goal_callback, goal_qos)
+            self.create_subscription(PoseArray, 'hop_goals', self.hop_goals_callback, goal_qos)
+        else:
+            # Polled by the control thread too, in the slack after each tick, within a time
+            # budget: a flood of goals (each a Python callback in the executor thread, which
+            # holds the GIL) would otherwise stall the ticks. Reliable KEEP_ALL: what is not
+            # taken yet waits in DDS, and the sender is throttled by flow control.
+            for msg_type, topic, handle in ((PoseStamped, 'hop_goal', self.hop_goal_callback),
+                                            (PoseArray, 'hop_goals', self.hop_goals_callback)):
+                subscription = self._com_reader.create_subscription(
+                    msg_type, self.resolve_topic_name(topic), _ignore, goal_qos)
+                self._goal_subscriptions.append((subscription, msg_type, handle))
         self.create_subscription(
             String, 'robot_description', self.robot_description_callback,
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -172,7 +193,8 @@ class HopPlannerNode(Node):
             if config.lookahead:
                 from bcr_hop_planner.lookahead import LookaheadProcess
                 try:
-                    self._lookahead = LookaheadProcess(config.ik_weights)
+                    self._lookahead = LookaheadProcess(config.ik_weights, robot,
+                                                       controller.robot_serial)
                 except BcrError as exn:
                     self.get_logger().warning(f'lookahead off: {exn}')
             self._thread = threading.Thread(target=self._control_loop, name='bcr_control',
@@ -195,6 +217,23 @@ class HopPlannerNode(Node):
             return result
         return _GatedFuture(self._worker.submit(work), self._worker)
 
+    def _log_throttled(self, level: str, key: str, text: str, period_s: float = 1.0) -> None:
+        """Log ``text`` at most once per ``period_s`` per ``key``, counting what is held back.
+
+        rclpy's own ``throttle_duration_sec`` costs ~0.2 ms per call even when it prints
+        nothing (it identifies the caller first; measured): a flood of bad input would stall
+        the control thread.
+        """
+        now = time.monotonic()
+        last, held = self._log_state.get(key, (-math.inf, 0))
+        if now - last < period_s:
+            self._log_state[key] = (last, held + 1)
+            return
+        self._log_state[key] = (now, 0)
+        if held:
+            text += f' ({held} more like it in the last {now - last:.1f} s)'
+        getattr(self.get_logger(), level)(text)
+
     # ------------------------------------------------------------------ time
     def tick_stamp_ns(self, k: int) -> int:
         """Stamp of tick ``k`` [ns] (requires ``t0``)."""
@@ -213,9 +252,10 @@ class HopPlannerNode(Node):
             return None
         now_ns = self.last_tick_stamp_ns if self.last_tick_stamp_ns is not None else self._t0_ns
         if stamp_ns - now_ns > MAX_FUTURE_STAMP_S * NS_PER_S:
-            self.get_logger().warning(
+            self._log_throttled(
+                'warning', 'future_stamp',
                 f'input stamped {(stamp_ns - now_ns) / NS_PER_S:.1f} s ahead of the node clock '
-                f'(another clock?): applied at the next tick', throttle_duration_sec=5.0)
+                f'(another clock?): applied at the next tick', 5.0)
             return None
         return self._controller_time(stamp_ns)
 
@@ -247,7 +287,7 @@ class HopPlannerNode(Node):
         try:
             com, stamp_ns = ros_messages.com_state_from_odometry(msg, self._frame)
         except BcrError as exn:
-            self.get_logger().warning(f'com_state ignored: {exn}', throttle_duration_sec=1.0)
+            self._log_throttled('warning', 'com_state', f'com_state ignored: {exn}')
             self._last_error = f'com_state ignored: {exn}'
         else:
             self.controller.push_com_estimate(com, self._input_time(stamp_ns))
@@ -265,8 +305,49 @@ class HopPlannerNode(Node):
         if latest is not None:
             self._take_com_state(latest)
 
+    def _poll_goals(self, deadline_ns: int) -> int:
+        """Wall clock: take in the goals waiting, one at least, more until ``deadline_ns``.
+
+        Returns:
+            The number of messages taken.
+        """
+        taken = 0
+        for subscription, msg_type, handle in self._goal_subscriptions:
+            while taken == 0 or time.monotonic_ns() < deadline_ns:
+                with subscription.handle:
+                    message = subscription.handle.take_message(msg_type, False)
+                if message is None:
+                    break
+                handle(message[0])
+                taken += 1
+        return taken
+
+    def _queue_is_full(self) -> bool:
+        controller = self.controller
+        return (controller.queue_length + controller.pending_goals
+                >= controller.settings.goal_queue_size)
+
+    def _reject_queue_full(self, topic: str, count: int) -> None:
+        """Count goals refused because the queue is full without converting them (floods)."""
+        with self._lock:
+            t = 0.0 if self.last_tick_stamp_ns is None else self._controller_time(
+                self.last_tick_stamp_ns)
+            for _ in range(count):
+                rejection = self.controller.reject(
+                    t, 'queue_full', f'goal queue is full (goal_queue_size='
+                    f'{self.controller.settings.goal_queue_size}); {topic} goal rejected '
+                    f'(newest dropped)')
+        self._last_rejection = f'{rejection.reason}: {rejection.message}'
+        self._last_rejection_ns = self.last_tick_stamp_ns
+        self._log_throttled('warning', 'rejection',
+                            f'goal rejected (queue_full): {rejection.message}')
+
     def hop_goal_callback(self, msg: PoseStamped) -> None:
         """Queue one goal."""
+        if self._queue_is_full():
+            self._reject_queue_full('hop_goal', 1)
+            self.received_counts['hop_goal'] += 1
+            return
         try:
             goal, stamp_ns = ros_messages.goal_from_pose_stamped(msg, self._frame)
         except BcrError as exn:
@@ -278,6 +359,10 @@ class HopPlannerNode(Node):
 
     def hop_goals_callback(self, msg: PoseArray) -> None:
         """Queue a sequence of goals (all or nothing if one pose is malformed)."""
+        if self._queue_is_full() and msg.poses:
+            self._reject_queue_full('hop_goals', len(msg.poses))
+            self.received_counts['hop_goals'] += 1
+            return
         try:
             goals, stamp_ns = ros_messages.goals_from_pose_array(msg, self._frame)
         except BcrError as exn:
@@ -294,8 +379,8 @@ class HopPlannerNode(Node):
             rejection = self.controller.reject(t, 'invalid', f'{topic}: {exn}')
         self._last_rejection = f'{rejection.reason}: {rejection.message}'
         self._last_rejection_ns = self.last_tick_stamp_ns
-        self.get_logger().warning(f'goal rejected ({rejection.reason}): {rejection.message}',
-                                  throttle_duration_sec=1.0)
+        self._log_throttled('warning', 'rejection',
+                            f'goal rejected ({rejection.reason}): {rejection.message}')
 
     def robot_description_callback(self, msg: String) -> None:
         """Replace the robot model (from the next tick without a hop in flight)."""
@@ -386,18 +471,53 @@ class HopPlannerNode(Node):
                     if next_target - time.monotonic_ns() > DEFERRED_SLACK_S * NS_PER_S:
                         function, args = self._deferred.pop(0)
                         function(*args)
+                next_target = t0_mono + ((k + 1) * NS_PER_S) // self._rate
+                self._poll_goals(next_target - int(GOAL_SLACK_S * NS_PER_S))
+                if self._manage_gc:
+                    self._collect_garbage(next_target - GATE_LEAD_NS)
                 if self._lookahead is not None:
-                    next_target = t0_mono + ((k + 1) * NS_PER_S) // self._rate
                     if next_target - time.monotonic_ns() > LOOKAHEAD_SLACK_S * NS_PER_S:
                         self._feed_lookahead(k)
             except Exception as exn:  # noqa: BLE001 - never stop publishing
                 if not self.context.ok():
                     worker.release()
                     break
-                self.get_logger().error(f'tick {k} failed: {type(exn).__name__}: {exn}',
-                                        throttle_duration_sec=1.0)
+                self._log_throttled('error', 'tick_failed',
+                                    f'tick {k} failed: {type(exn).__name__}: {exn}')
             worker.release()
             k += 1
+
+    def take_over_garbage_collection(self) -> None:
+        """Disable Python's automatic GC; the control thread collects in the tick slack.
+
+        Process-wide: ``main()`` calls it; a program embedding the node may too. Without
+        enough slack for a while, a collection is forced anyway (``GC_FORCE_FACTOR``).
+        """
+        if self._thread is None:
+            return  # sim time: no control thread (the automatic GC stays on)
+        self._gc_threshold = gc.get_threshold()[0] or 700
+        gc.disable()
+        self._manage_gc = True
+
+    def _collect_garbage(self, deadline_ns: int) -> None:
+        """Run the oldest GC generation that is due and fits before ``deadline_ns``.
+
+        A generation is due like in CPython's own scheme (gen 0 past the threshold, gen 1 after
+        10 gen-0 runs, gen 2 after 10 gen-1 runs); one that never fits runs anyway once
+        ``GC_FORCE_FACTOR`` times overdue.
+        """
+        young, middle, old = gc.get_count()
+        if young < self._gc_threshold:
+            return
+        remaining_ns = deadline_ns - time.monotonic_ns()
+        due = ((2, old >= 10 and middle >= 10, old >= 10 * GC_FORCE_FACTOR),
+               (1, middle >= 10, middle >= 10 * GC_FORCE_FACTOR),
+               (0, True, young >= self._gc_threshold * GC_FORCE_FACTOR))
+        for generation, is_due, overdue in due:
+            if is_due and (GC_SLACK_NS[generation] < remaining_ns or overdue):
+                gc.collect(generation)
+                self.gc_collections[generation] += 1
+                return
 
     def _feed_lookahead(self, k: int) -> None:
         """Wall clock: take the lookahead's answer if it is back, else send the next request.
@@ -428,7 +548,7 @@ class HopPlannerNode(Node):
             robot = self.controller.robot
         if request is not None and not process.submit(request, robot):
             state = process.state
-            if state != 'running':  # the child died: the ticks compute their IK themselves
+            if state.startswith('stopped'):  # the child died: the ticks compute their IK
                 self._lookahead_stopped = True
                 self.get_logger().error(f'lookahead process {state}: every tick computes its '
                                         f'IK itself from now on')
@@ -513,11 +633,11 @@ class HopPlannerNode(Node):
             more = f' (+{len(out.rejections) - 1} more this tick)' if len(out.rejections) > 1 \
                 else ''
             # throttled: a flood of bad goals must not turn into a flood of log lines
-            self.get_logger().warning(f'goal rejected ({rejection.reason}): '
-                                      f'{rejection.message}{more}', throttle_duration_sec=1.0)
+            self._log_throttled('warning', 'rejection', f'goal rejected ({rejection.reason}): '
+                                f'{rejection.message}{more}')
         if out.error:
             if out.error != self._last_error:
-                self.get_logger().warning(f'tick: {out.error}', throttle_duration_sec=1.0)
+                self._log_throttled('warning', 'tick_error', f'tick: {out.error}')
             self._last_error = out.error
 
     def timing_summary(self) -> dict[str, float]:
@@ -542,6 +662,7 @@ class HopPlannerNode(Node):
             'last_error': self._last_error, 'output_limited': out.limit_message,
             'ticks': self.ticks, 'ticks_from_lookahead': controller.lookahead_hits,
             'lookahead': 'off' if self._lookahead is None else self._lookahead.state,
+            'gc_collections': '/'.join(str(n) for n in self.gc_collections),
             'ticks_late': self._late_ticks, 'ticks_skipped': self.ticks_skipped,
             'control_rate_hz': self._rate, 'sim_time': self.use_sim_time,
             **{key: value for key, value in self.timing_summary().items()},
@@ -671,6 +792,22 @@ class _GatedFuture:
         return self._future.result()
 
 
+def _warm_up_planner() -> None:
+    """Import what the planner imports lazily (OSQP: 0.13 s, measured), and solve once.
+
+    Otherwise the first hop whose ZMP constraints are active pays for it in the plan worker,
+    and the tick that starts that hop waits for the plan (a 40-80 ms stall, measured).
+    """
+    import numpy as np
+    import osqp
+    from scipy import sparse
+    solver = osqp.OSQP()
+    identity = sparse.csc_matrix(np.eye(2))
+    solver.setup(P=identity, q=np.ones(2), A=identity, l=np.zeros(2), u=np.ones(2),
+                 verbose=False)
+    solver.solve()
+
+
 def _ignore(msg: Any) -> None:
     """Callback of the polled com_state subscription (never called: not in an executor)."""
 
@@ -717,6 +854,9 @@ def main(args: Optional[list[str]] = None) -> int:
         # Everything built so far lives as long as the node: keep it out of the cyclic GC,
         # whose full collections otherwise take tens of ms (measured) and stall the ticks.
         gc.freeze()
+        # And collect in the slack after the ticks instead of wherever an allocation happens
+        # to trigger it (gen 0: ~0.13 ms, gen 1: ~0.8 ms, measured at 500 Hz while hopping).
+        node.take_over_garbage_collection()
         # A thread waiting for the GIL gets it at the latest after the switch interval (5 ms by
         # default): shorter, the control thread waits less for the executor thread. Measured at
         # 1 kHz (bench_node, SCHED_FIFO, busy machine): period jitter p99 1030/1077 -> 459/657

@@ -510,8 +510,11 @@ def test_the_lookahead_process_gives_bit_identical_outputs(robot):
     """The same in the child process the node uses (robot rebuilt from its URDF text, hops
     re-planned from their inputs): bit-identical outputs, most ticks served from it."""
     from bcr_hop_planner.lookahead import LookaheadProcess
-    process = LookaheadProcess(ahead_weights := make(robot)._ik_weights)
-    del ahead_weights
+    process = LookaheadProcess(make(robot)._ik_weights)
+    deadline = time.monotonic() + 60.0
+    while process.state == 'starting' and time.monotonic() < deadline:
+        time.sleep(0.05)  # the child imports numpy and pinocchio first
+    assert process.state == 'running'
 
     def feed(controller, k):
         for _ in range(50):  # wait up to 0.5 s for the answer (a hop is re-planned first)

@@ -351,7 +351,10 @@ def test_in_wall_clock_mode_the_lookahead_process_computes_most_ticks(context):
         Parameter('control_rate_hz', value=200)])
     process = node._lookahead
     try:
-        assert process is not None and process.state == 'running'
+        deadline = time.monotonic() + TIMEOUT_S
+        while process.state == 'starting' and time.monotonic() < deadline:
+            time.sleep(0.05)  # the child imports numpy and pinocchio and loads the robot
+        assert process.state == 'running'
         ticks0 = node.ticks
         _hop_in_wall_clock(node, 2)
         hop_ticks = node.ticks - ticks0

@@ -671,8 +671,9 @@ def tick_stats(before: dict[str, str], after: dict[str, str]) -> tuple[int, int,
 
 def goal_flood(probe: Probe, process: subprocess.Popen) -> tuple[dict, dict, float]:
     """10,000 in-place goals in one second; return diagnostics before, after, and the time."""
-    probe.spin_until(lambda: probe.diagnostics and probe.goal.get_subscription_count(),
-                     'the node', process)
+    probe.spin_until(lambda: probe.diagnostics and probe.goal.get_subscription_count()
+                     and probe.diagnostics[-1]['lookahead'] == 'running',
+                     'the node and its lookahead process', process)
     probe.spin_for(0.3)
     before = dict(probe.diagnostics[-1])
     sent, elapsed = flood(probe.goal, serialize_message(goal_msg(0.0)), FLOOD_GOALS,
@@ -755,7 +756,9 @@ def test_com_states_at_10_khz_keep_99_percent_of_the_ticks_on_time():
     control = probe.node.create_publisher(Odometry, 'com_state_unsubscribed', 10)
     try:
         probe.spin_until(lambda: probe.diagnostics and probe.com_state.get_subscription_count()
-                         and probe.goals.get_subscription_count(), 'the node', process)
+                         and probe.goals.get_subscription_count()
+                         and probe.diagnostics[-1]['lookahead'] == 'running',
+                         'the node and its lookahead process', process)
         probe.goals.publish(PoseArray(header=rm.header(0, 'world'), poses=rm.goal_poses(
             [(0.02 * (k % 3), 0.0, 0.0) for k in range(16)])))  # hopping through the flood
         probe.spin_for(0.3)
