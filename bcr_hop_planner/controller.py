@@ -650,10 +650,17 @@ class HopController:
         """
         if key[0] == 'idle':  # the standing hold: until a launched hop starts
             if (self._plan is not None or key[1] != self._reference_serial
-                    or key[2] != self.feet or self._pending_feet is not None
-                    or self._next is not None):
-                return ()  # a launched hop starts at a tick the lookahead does not know
-            return (LookaheadSegment(key[1], None, None, self._reference, self.feet),)
+                    or key[2] != self.feet or self._pending_feet is not None):
+                return ()
+            upcoming = self._next
+            if upcoming is None:
+                return (LookaheadSegment(key[1], None, None, self._reference, self.feet),)
+            if upcoming.start_t is None:
+                return ()
+            hold = LookaheadSegment(key[1], None, None, self._reference, self.feet,
+                                    until=upcoming.start_t)
+            segment = self._next_segment(upcoming, None, unplanned)
+            return (hold,) if segment is None else (hold, segment)
         serial = key[1]
         if self._plan is not None and serial == self._plan_serial:
             segments = [LookaheadSegment(serial, self._plan_t0, self._plan)]
@@ -978,6 +985,8 @@ class LookaheadSegment:
         reference: The standing hold's state (``StartState``).
         feet: The standing hold's sole geometry.
         inputs: A hop's ``plan_hop`` arguments (start, goal, params, feet), or None.
+        until: The standing hold ends at the first tick at or after this time [s] (a launched
+            hop starts there); None: it does not end.
     """
 
     serial: int
@@ -986,6 +995,7 @@ class LookaheadSegment:
     reference: Optional[StartState] = None
     feet: Optional[FootGeometry] = None
     inputs: Optional[tuple] = None
+    until: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -1034,8 +1044,9 @@ def compute_lookahead(request: LookaheadRequest, robot: Any, solver: Any, limite
     segment = segments[0]
     t0 = segment.t0
     for t in request.times:
-        while segment.plan is not None and t - t0 >= segment.plan.duration - TIME_EPSILON_S:
-            index += 1  # the hop ends at this tick; the next segment starts at it
+        while (t - t0 >= segment.plan.duration - TIME_EPSILON_S if segment.plan is not None
+               else segment.until is not None and t >= segment.until - TIME_EPSILON_S):
+            index += 1  # the segment ends at this tick; the next one starts at it
             if index >= len(segments):
                 return entries
             segment = segments[index]

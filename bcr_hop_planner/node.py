@@ -62,6 +62,7 @@ DEFERRED_SLACK_S = 4e-4  # wall mode: deferred work runs if this much of the per
 MAX_DEFERRED = 4  # deferred diagnostics waiting at most (more are dropped)
 GATE_LEAD_NS = 250_000  # wall mode: the plan worker is parked this long before a tick [ns]
 GOAL_SLACK_S = 4e-4  # wall mode: goals are taken in until this much of the period is left [s]
+GOAL_FORCE_TICKS = 10  # wall mode: a goal is taken in at least every so many ticks
 GC_SLACK_NS = (300_000, 1_500_000, 5_000_000)  # wall mode: slack a GC generation needs [ns]
 GC_FORCE_FACTOR = 20  # collect anyway when this many times the threshold is waiting
 LOOKAHEAD_TICKS = 60  # wall mode: the tracking of up to this many ticks is computed ahead
@@ -86,11 +87,12 @@ class HopPlannerNode(Node):
         config = ros_params.declare_parameters(self)
         from bcr_hop_planner.robot_model import default_robot, load_robot
         robot = load_robot(urdf_path=config.urdf_path) if config.urdf_path else default_robot()
-        _warm_up_planner()
+        _warm_up_planner(config)
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         # The hop plans (1-2 ms each) run in this worker, launched plan_ahead_s before the hop
         # boundary, so that no tick pays for one (the tick that starts the hop waits for it).
         worker = PlanWorker(gated=not self.use_sim_time)
+        worker.start()  # not in the tick that launches the first hop
         controller = HopController(robot, config.params, config.feet, config.settings,
                                    config.start, ik_weights=config.ik_weights,
                                    plan_runner=self._run_plan)
@@ -128,6 +130,7 @@ class HopPlannerNode(Node):
         self._deferred: list = []  # (function, args) run after the tick's outputs are out
         self._lookahead: Any = None  # LookaheadProcess (wall clock, parameter lookahead)
         self._lookahead_stopped = False
+        self._goals_polled_k = 0  # last tick that took in a goal (or tried when forced)
         self._log_state: dict[str, tuple[float, int]] = {}  # key: (last logged, held back)
         self._manage_gc = False
         self._gc_threshold = 700
@@ -205,17 +208,29 @@ class HopPlannerNode(Node):
                                f'frame {self._frame!r}, {mode}')
 
     def _run_plan(self, job: Any) -> Any:
-        """The controller's plan_runner: the plan, then its display polylines, in the worker."""
-        def work() -> Any:
-            result = job()
+        """The controller's plan_runner: the plan, then its display polylines, in the worker.
+
+        Sim time: one job, so that the polylines are ready when the hop starts (the markers
+        are then the same in every run). Wall clock: the polylines are a job of their own
+        after the plan, so that the tick starting the hop waits at most for the plan.
+        """
+        def polylines(result: Any) -> None:
             plan = result[0]
             if plan is not None:
                 try:
                     self._worker_polylines = (plan, plan_polylines(plan, TRAJECTORY_POINTS))
                 except Exception:  # noqa: BLE001 - display only; the tick samples them
                     self._worker_polylines = None
-            return result
-        return _GatedFuture(self._worker.submit(work), self._worker)
+
+        if self.use_sim_time:
+            def work() -> Any:
+                result = job()
+                polylines(result)
+                return result
+            return _GatedFuture(self._worker.submit(work), self._worker)
+        future = self._worker.submit(job)
+        self._worker.submit(lambda: polylines(future.result()))  # after the plan (one thread)
+        return _GatedFuture(future, self._worker)
 
     def _log_throttled(self, level: str, key: str, text: str, period_s: float = 1.0) -> None:
         """Log ``text`` at most once per ``period_s`` per ``key``, counting what is held back.
@@ -232,7 +247,11 @@ class HopPlannerNode(Node):
         self._log_state[key] = (now, 0)
         if held:
             text += f' ({held} more like it in the last {now - last:.1f} s)'
-        getattr(self.get_logger(), level)(text)
+        log = getattr(self.get_logger(), level)
+        if threading.current_thread() is self._thread and len(self._deferred) < MAX_DEFERRED:
+            self._deferred.append((log, (text,)))  # after the tick's outputs, in its slack
+        else:
+            log(text)
 
     # ------------------------------------------------------------------ time
     def tick_stamp_ns(self, k: int) -> int:
@@ -305,15 +324,18 @@ class HopPlannerNode(Node):
         if latest is not None:
             self._take_com_state(latest)
 
-    def _poll_goals(self, deadline_ns: int) -> int:
-        """Wall clock: take in the goals waiting, one at least, more until ``deadline_ns``.
+    def _poll_goals(self, deadline_ns: int, force: bool = False) -> int:
+        """Wall clock: take in the goals waiting until ``deadline_ns``.
+
+        With ``force``, one at least, whatever the time: goals never wait for ever, however
+        busy the node is.
 
         Returns:
             The number of messages taken.
         """
         taken = 0
         for subscription, msg_type, handle in self._goal_subscriptions:
-            while taken == 0 or time.monotonic_ns() < deadline_ns:
+            while (force and taken == 0) or time.monotonic_ns() < deadline_ns:
                 with subscription.handle:
                     message = subscription.handle.take_message(msg_type, False)
                 if message is None:
@@ -464,20 +486,23 @@ class HopPlannerNode(Node):
                 break  # shutting down (e.g. SIGINT): rclpy invalidated the publishers
             try:
                 self.run_tick(k, lateness_s)
-                # Work not needed for the command (diagnostics) runs after the tick's outputs
-                # are out, when enough of the period is left before the next tick.
-                if self._deferred:
-                    next_target = t0_mono + ((k + 1) * NS_PER_S) // self._rate
+                # Work not needed for the command runs after the tick's outputs are out, in
+                # what is left of the period: first the short jobs, then, with the plan worker
+                # running again (sharing the GIL), the goals.
+                next_target = t0_mono + ((k + 1) * NS_PER_S) // self._rate
+                if self._deferred:  # diagnostics, log lines
                     if next_target - time.monotonic_ns() > DEFERRED_SLACK_S * NS_PER_S:
                         function, args = self._deferred.pop(0)
                         function(*args)
-                next_target = t0_mono + ((k + 1) * NS_PER_S) // self._rate
-                self._poll_goals(next_target - int(GOAL_SLACK_S * NS_PER_S))
-                if self._manage_gc:
-                    self._collect_garbage(next_target - GATE_LEAD_NS)
                 if self._lookahead is not None:
                     if next_target - time.monotonic_ns() > LOOKAHEAD_SLACK_S * NS_PER_S:
                         self._feed_lookahead(k)
+                if self._manage_gc:
+                    self._collect_garbage(next_target - GATE_LEAD_NS)
+                worker.release()
+                force = k - self._goals_polled_k >= GOAL_FORCE_TICKS
+                if self._poll_goals(next_target - int(GOAL_SLACK_S * NS_PER_S), force) or force:
+                    self._goals_polled_k = k
             except Exception as exn:  # noqa: BLE001 - never stop publishing
                 if not self.context.ok():
                     worker.release()
@@ -610,8 +635,12 @@ class HopPlannerNode(Node):
             prepared = self._worker_polylines
             if prepared is not None and prepared[0] is out.plan:  # sampled by the worker
                 self._trajectories = prepared[1]
-            elif out.plan is not None:  # e.g. a controller without the worker: a few per tick
+            elif out.plan is not None and self.use_sim_time:  # a few per tick
                 self._sampler = PolylineSampler(out.plan, TRAJECTORY_POINTS)
+        elif self._trajectories is None and out.plan is not None and not self.use_sim_time:
+            prepared = self._worker_polylines  # wall clock: sampled by the worker, soon
+            if prepared is not None and prepared[0] is out.plan:
+                self._trajectories = prepared[1]
         if self._sampler is not None:
             try:
                 if self._sampler.advance(TRAJECTORY_SAMPLES_PER_TICK):
@@ -748,6 +777,10 @@ class PlanWorker:
         """Run ``job()`` in the worker; return its ``concurrent.futures.Future``."""
         return self._pool.submit(self._run, job)
 
+    def start(self) -> None:
+        """Start the worker thread now (the pool starts it at the first job otherwise)."""
+        self._pool.submit(lambda: None).result()
+
     def hold(self) -> None:
         """Park the worker at its next call (until :meth:`release`)."""
         if self.gated:
@@ -792,20 +825,32 @@ class _GatedFuture:
         return self._future.result()
 
 
-def _warm_up_planner() -> None:
-    """Import what the planner imports lazily (OSQP: 0.13 s, measured), and solve once.
+def _warm_up_planner(config: ros_params.NodeConfig) -> None:
+    """Plan (and sample) one in-place hop at start-up.
 
-    Otherwise the first hop whose ZMP constraints are active pays for it in the plan worker,
-    and the tick that starts that hop waits for the plan (a 40-80 ms stall, measured).
+    So that the first hop does not pay for lazy imports (OSQP: 0.13 s) and first calls: the
+    tick that starts a hop waits for its plan, and a cold first plan stalled the ticks for
+    10-80 ms (measured).
     """
     import numpy as np
     import osqp
     from scipy import sparse
+
+    from bcr_hop_planner.config import HopGoal
+    from bcr_hop_planner.planner import plan_hop
     solver = osqp.OSQP()
     identity = sparse.csc_matrix(np.eye(2))
     solver.setup(P=identity, q=np.ones(2), A=identity, l=np.zeros(2), u=np.ones(2),
                  verbose=False)
     solver.solve()
+    start = config.start
+    midpoint = 0.5 * (start.left_foot.position_in_world + start.right_foot.position_in_world)
+    try:
+        plan = plan_hop(start, HopGoal(midpoint[:2], yaw=start.left_foot.yaw), config.params,
+                        config.feet)
+        plan_polylines(plan, TRAJECTORY_POINTS)
+    except BcrError:  # e.g. parameters no hop fits: the goals will be rejected with the reason
+        pass
 
 
 def _ignore(msg: Any) -> None:

@@ -5,11 +5,8 @@ In-process tests drive the node in sim-time lockstep (private ``rclpy.Context``)
 step per tick, and the harness waits for that tick's ``joint_states``, so "the node keeps its
 rate" means every tick is published, stamped on its schedule, whatever arrives. The floods run
 the node as a subprocess (``planner_node`` console script, wall clock) so that they are
-cross-process, and read the node's own tick statistics from /diagnostics.
-
-Known defects are ``xfail(strict=True)`` with the bug in the reason (see
-docs/readme_reliability.md); they turn into failures as soon as the bug is fixed, so that the
-marker gets removed.
+cross-process, and read the node's own tick statistics from /diagnostics; their timing tests
+run the control thread at SCHED_FIFO, as a robot does (see ``realtime_params``).
 """
 
 from __future__ import annotations
@@ -18,6 +15,7 @@ import math
 import os
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 
@@ -711,17 +709,26 @@ def test_ten_thousand_goals_in_one_second_are_bounded_counted_and_all_accounted_
     assert 'goal rejected (queue_full)' in output
 
 
+def realtime_params() -> tuple[str, ...]:
+    """``realtime_priority:=50`` for the timing tests, or skip where SCHED_FIFO is refused.
+
+    On time is a real-time property: without SCHED_FIFO the control thread waits for the CPU
+    whenever the flood's sender and DDS threads keep both cores busy (measured here: 1-3 %
+    late ticks from scheduling alone, 0.1-0.3 % with it; see docs/readme_reliability.md).
+    """
+    probe = subprocess.run([sys.executable, '-c', 'import os; os.sched_setscheduler(0, '
+                            'os.SCHED_FIFO, os.sched_param(50))'], capture_output=True)
+    if probe.returncode != 0:
+        pytest.skip('SCHED_FIFO is refused here (needs CAP_SYS_NICE or an rtprio limit)')
+    return ('realtime_priority:=50',)
+
+
 @pytest.mark.ros
-# Not strict: the outcome depends on the machine's load (passes when the 2 cores are quiet).
-@pytest.mark.xfail(strict=False, reason='a goal flood stalls the control loop: while 10,000 goals '
-                   'sent in 1 s are taken in (~10 s), thousands of ticks are skipped and '
-                   '/diagnostics stops for seconds (each goal is a Python callback in the '
-                   'executor thread holding the GIL, and every queue_full rejection is logged '
-                   'as an unthrottled warning). Fix: throttle the rejection log (count + '
-                   'last reason, like diagnostics), take goals in batches in the control '
-                   'thread, or cap the per-tick intake')
 def test_ten_thousand_goals_in_one_second_keep_the_ticks_on_time():
-    process = start_node('goal_queue_size:=16')
+    """Goals are taken in by the control thread in the slack after each tick (a callback per
+    goal in the executor thread would hold the GIL the ticks need), and the full queue's
+    rejections are counted without converting the goals: >= 99 % of the ticks on time."""
+    process = start_node('goal_queue_size:=16', *realtime_params())
     probe = Probe(goal_depth=FLOOD_GOALS)
     try:
         before, values, _ = goal_flood(probe, process)
@@ -739,19 +746,11 @@ COM_FLOOD_ROUNDS = 4
 
 
 @pytest.mark.ros
-# Not strict: the outcome depends on the machine's load (passes when the 2 cores are quiet).
-@pytest.mark.xfail(strict=False, reason='com_state at 10 kHz makes ticks late: at 500 Hz while '
-                   'hopping, 2.8 % late with the flood vs 1.0 % with the same sender on an '
-                   'unsubscribed topic (quiet machine; 11 % vs 2 % under load; 60 % before '
-                   'd1de27c): each sample still costs the node Python time under the GIL the '
-                   'control thread needs. Fix: take only the newest sample per tick without '
-                   'deserializing the others (raw take), or shed the excess in DDS (KEEP_LAST 1, '
-                   'no per-sample work)')
 def test_com_states_at_10_khz_keep_99_percent_of_the_ticks_on_time():
     """Same sender, same hops, alternating 1 s on an unsubscribed topic (the machine's
     baseline: other load on these 2 cores) and 1 s on com_state, 4 times. During the flood
     >= 99 % of the ticks are on time (the requirement), and the flood itself adds <= 1 %."""
-    process = start_node('com_state_timeout_s:=0.2')
+    process = start_node('com_state_timeout_s:=0.2', *realtime_params())
     probe = Probe()
     control = probe.node.create_publisher(Odometry, 'com_state_unsubscribed', 10)
     try:
