@@ -760,7 +760,8 @@ class HopController:
         reference = (self._last_safe_sample.com_position_in_world
                      if self._last_safe_sample is not None
                      else self._reference.com.position_in_world)
-        deviation = float(np.linalg.norm(estimate.position_in_world - reference))
+        # hypot: no overflow warning for absurd estimates (1e300 m), which are then rejected
+        deviation = math.hypot(*(estimate.position_in_world - reference).tolist())
         if deviation > self.settings.com_state_max_deviation_m:
             self.com_estimates_rejected += 1
             self._estimate_error = (

@@ -92,7 +92,10 @@ class HopPlannerNode(Node):
         # The hop plans (1-2 ms each) run in this worker, launched plan_ahead_s before the hop
         # boundary, so that no tick pays for one (the tick that starts the hop waits for it).
         worker = PlanWorker(gated=not self.use_sim_time)
-        worker.start()  # not in the tick that launches the first hop
+        # not in the tick that launches the first hop; real-time below the control thread (a
+        # starved worker makes the tick that starts the hop wait for its plan), and gated, so
+        # it never runs during a tick
+        worker.start(config.realtime_priority - 2 if not self.use_sim_time else 0)
         controller = HopController(robot, config.params, config.feet, config.settings,
                                    config.start, ik_weights=config.ik_weights,
                                    plan_runner=self._run_plan)
@@ -777,9 +780,24 @@ class PlanWorker:
         """Run ``job()`` in the worker; return its ``concurrent.futures.Future``."""
         return self._pool.submit(self._run, job)
 
-    def start(self) -> None:
-        """Start the worker thread now (the pool starts it at the first job otherwise)."""
-        self._pool.submit(lambda: None).result()
+    def start(self, realtime_priority: int = 0) -> str:
+        """Start the worker thread now (the pool starts it at the first job otherwise).
+
+        Args:
+            realtime_priority: SCHED_FIFO priority of the worker thread if >= 1.
+
+        Returns:
+            '' or why the priority was refused.
+        """
+        def begin() -> str:
+            if realtime_priority < 1:
+                return ''
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime_priority))
+            except (AttributeError, OSError) as exn:
+                return f'plan worker: SCHED_FIFO {realtime_priority} refused: {exn}'
+            return ''
+        return self._pool.submit(begin).result()
 
     def hold(self) -> None:
         """Park the worker at its next call (until :meth:`release`)."""

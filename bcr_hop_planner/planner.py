@@ -126,7 +126,7 @@ def _mean_yaw(a: float, b: float) -> float:
 
 def _check_reach(start: StartState, goal: HopGoal, params: HopParams) -> None:
     mid0 = 0.5 * (start.left_foot.position_in_world[:2] + start.right_foot.position_in_world[:2])
-    distance = float(np.linalg.norm(goal.landing_midpoint_in_world - mid0))
+    distance = math.hypot(*(goal.landing_midpoint_in_world - mid0).tolist())  # no overflow
     if distance > params.max_hop_distance:
         raise InfeasibleGoal(
             f'hop distance {distance:.4f} m (landing midpoint '
