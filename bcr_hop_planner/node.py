@@ -611,12 +611,14 @@ class HopPlannerNode(Node):
         if self.ticks % self.config.diagnostics_every_ticks == 0:
             if self.use_sim_time:  # lockstep: out with the tick (drivers may wait for it)
                 self._publish_diagnostics(out, stamp_ns)
-            elif len(self._deferred) < MAX_DEFERRED:
-                self._deferred.append((self._publish_diagnostics, (out, stamp_ns)))
+            elif len(self._deferred) < MAX_DEFERRED:  # the counters of this tick, built later
+                self._deferred.append((self._publish_diagnostics,
+                                       (out, stamp_ns, self._diagnostic_values(out))))
         return out
 
-    def _publish_diagnostics(self, out: TickOutput, stamp_ns: int) -> None:
-        self.pub_diagnostics.publish(self._diagnostics(out, stamp_ns))
+    def _publish_diagnostics(self, out: TickOutput, stamp_ns: int,
+                             values: Optional[dict] = None) -> None:
+        self.pub_diagnostics.publish(self._diagnostics(out, stamp_ns, values))
 
     def _publish(self, out: TickOutput, stamp_ns: int) -> None:
         # Pre-serialized (CDR) messages: rclpy's Python-to-C conversion of a message costs
@@ -676,7 +678,29 @@ class HopPlannerNode(Node):
         """Tick timing since the previous call (one diagnostics period) [us]; then reset."""
         return self._timing.summary_and_reset()
 
-    def _diagnostics(self, out: TickOutput, stamp_ns: int) -> DiagnosticArray:
+    def _diagnostics(self, out: TickOutput, stamp_ns: int,
+                     values: Optional[dict] = None) -> DiagnosticArray:
+        """The /diagnostics message of tick ``out``.
+
+        ``values``: :meth:`_diagnostic_values` taken at that tick, so that its counters are
+        consistent with it (taken now if None).
+        """
+        if values is None:
+            values = self._diagnostic_values(out)
+        if out.mode == 'fault':
+            level, message = 'error', f'holding the last safe posture: {out.error}'
+        elif out.com_estimate_state == 'stale' or (
+                self._last_rejection_ns is not None
+                and stamp_ns - self._last_rejection_ns < REJECTION_WARN_S * NS_PER_S):
+            level = 'warn'
+            message = (f'{out.mode} {out.phase}; COM estimate {out.com_estimate_state}; '
+                       f'last rejection: {values["last_rejection"] or "none"}')
+        else:
+            level, message = 'ok', f'{out.mode} {out.phase}'
+        return ros_messages.diagnostic_array(stamp_ns, level, message, values)
+
+    def _diagnostic_values(self, out: TickOutput) -> dict:
+        """The /diagnostics key-values of tick ``out``, counters as they are now."""
         controller = self.controller
         counts = controller.rejection_counts
         values: dict[str, object] = {
@@ -699,17 +723,7 @@ class HopPlannerNode(Node):
             'control_rate_hz': self._rate, 'sim_time': self.use_sim_time,
             **{key: value for key, value in self.timing_summary().items()},
         }
-        if out.mode == 'fault':
-            level, message = 'error', f'holding the last safe posture: {out.error}'
-        elif out.com_estimate_state == 'stale' or (
-                self._last_rejection_ns is not None
-                and stamp_ns - self._last_rejection_ns < REJECTION_WARN_S * NS_PER_S):
-            level = 'warn'
-            message = (f'{out.mode} {out.phase}; COM estimate {out.com_estimate_state}; '
-                       f'last rejection: {self._last_rejection or "none"}')
-        else:
-            level, message = 'ok', f'{out.mode} {out.phase}'
-        return ros_messages.diagnostic_array(stamp_ns, level, message, values)
+        return values
 
     def write_timing_log(self) -> None:
         """Write the per-tick timing as CSV, if enabled.
@@ -860,7 +874,7 @@ def _warm_up_planner(config: ros_params.NodeConfig) -> None:
     identity = sparse.csc_matrix(np.eye(2))
     solver.setup(P=identity, q=np.ones(2), A=identity, l=np.zeros(2), u=np.ones(2),
                  verbose=False)
-    solver.solve()
+    solver.solve(raise_error=False)
     start = config.start
     midpoint = 0.5 * (start.left_foot.position_in_world + start.right_foot.position_in_world)
     try:

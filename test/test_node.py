@@ -304,7 +304,8 @@ def test_in_wall_clock_mode_the_gated_plan_worker_plans_the_hops(context):
             time.sleep(0.05)
         assert node.controller.hops_completed == 2
         assert sum(node.controller.rejection_counts.values()) == 0
-        assert runs == ['bcr_control', 'bcr_control']  # launched by the control thread
+        # launched by the control thread: each plan, then its display polylines
+        assert runs == ['bcr_control'] * 4
         assert node._trajectories is None or node._trajectories[0].shape == (60, 3)
     finally:
         node.destroy_node()
