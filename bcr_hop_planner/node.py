@@ -68,6 +68,7 @@ GC_FORCE_FACTOR = 20  # collect anyway when this many times the threshold is wai
 LOOKAHEAD_TICKS = 60  # wall mode: the tracking of up to this many ticks is computed ahead
 LOOKAHEAD_CHUNK = 20  # ticks per lookahead request
 LOOKAHEAD_SLACK_S = 5e-4  # wall mode: the lookahead is fed if this much of the period is left [s]
+LOOKAHEAD_FORCE_TICKS = 4  # wall mode: and at least every so many ticks
 SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock')
 
 
@@ -134,6 +135,7 @@ class HopPlannerNode(Node):
         self._lookahead: Any = None  # LookaheadProcess (wall clock, parameter lookahead)
         self._lookahead_stopped = False
         self._goals_polled_k = 0  # last tick that took in a goal (or tried when forced)
+        self._lookahead_fed_k = 0  # last tick that fed the lookahead
         self._log_state: dict[str, tuple[float, int]] = {}  # key: (last logged, held back)
         self._manage_gc = False
         self._gc_threshold = 700
@@ -498,8 +500,13 @@ class HopPlannerNode(Node):
                         function, args = self._deferred.pop(0)
                         function(*args)
                 if self._lookahead is not None:
-                    if next_target - time.monotonic_ns() > LOOKAHEAD_SLACK_S * NS_PER_S:
+                    # In the slack; and at least every LOOKAHEAD_FORCE_TICKS ticks, else a node
+                    # without slack (computing its IK because the lookahead is behind) would
+                    # never catch up.
+                    if (next_target - time.monotonic_ns() > LOOKAHEAD_SLACK_S * NS_PER_S
+                            or k - self._lookahead_fed_k >= LOOKAHEAD_FORCE_TICKS):
                         self._feed_lookahead(k)
+                        self._lookahead_fed_k = k
                 if self._manage_gc:
                     self._collect_garbage(next_target - GATE_LEAD_NS)
                 worker.release()
