@@ -545,7 +545,7 @@ class HopPlannerNode(Node):
         if young < self._gc_threshold:
             return
         remaining_ns = deadline_ns - time.monotonic_ns()
-        due = ((2, old >= 10 and middle >= 10, old >= 10 * GC_FORCE_FACTOR),
+        due = ((2, old >= 10 and middle >= 10, old >= 20),  # rare: ~every 10 min at 1 kHz
                (1, middle >= 10, middle >= 10 * GC_FORCE_FACTOR),
                (0, True, young >= self._gc_threshold * GC_FORCE_FACTOR))
         for generation, is_due, overdue in due:

@@ -11,7 +11,7 @@ least-squares slope), the fraction of ticks on time, hops done and rejections.
 
 Usage (from the repository root)::
 
-    .venv/bin/python scripts/soak.py --minutes 10
+    .venv/bin/python scripts/soak.py --minutes 10 --realtime-priority 50
     .venv/bin/python scripts/soak.py --minutes 1 --rate 500 --json /tmp/soak.json
 
 Discovery stays on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on a random
@@ -41,6 +41,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--rate', type=int, default=1000, help='control_rate_hz [Hz]')
     parser.add_argument('--sample-s', type=float, default=30.0, help='report period [s]')
     parser.add_argument('--hop', type=float, default=0.03, help='hop length, back and forth [m]')
+    parser.add_argument('--realtime-priority', type=int, default=0,
+                        help='SCHED_FIFO priority of the control thread (0 = off)')
     parser.add_argument('--limit-output', action='store_true',
                         help='run the node with limit_output:=true')
     parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (5..95)')
@@ -84,7 +86,8 @@ def main(argv=None) -> int:
 
     node_bin = os.path.join(os.path.dirname(sys.executable), 'planner_node')
     command = [node_bin, '--ros-args', '--params-file', PARAMS_FILE,
-               '-p', f'control_rate_hz:={args.rate}', '-p', 'com_state_timeout_s:=0.2']
+               '-p', f'control_rate_hz:={args.rate}', '-p', 'com_state_timeout_s:=0.2',
+               '-p', f'realtime_priority:={args.realtime_priority}']
     if args.limit_output:
         command += ['-p', 'limit_output:=true']
     log = tempfile.NamedTemporaryFile('w+', prefix='soak_node_', suffix='.log', delete=False)
@@ -185,6 +188,7 @@ def main(argv=None) -> int:
         last = samples[-1]
         summary = {
             'minutes': args.minutes, 'rate_hz': args.rate, 'limit_output': args.limit_output,
+            'realtime_priority': args.realtime_priority,
             'rss_start_mib': samples[0]['rss_mib'], 'rss_after_warmup_mib': warm[0]['rss_mib'],
             'rss_end_mib': last['rss_mib'],
             'rss_growth_after_warmup_mib': last['rss_mib'] - warm[0]['rss_mib'],
