@@ -793,6 +793,12 @@ class HopController:
                 solver = self._ik_module.WeightedIk(robot, self._ik_weights)
                 q0 = np.array(robot.standing_configuration(self._reference), dtype=float)
                 limiter = _limiter(robot) if self.settings.limit_output else None
+                if tuple(robot.joint_names) == tuple(self.robot.joint_names):
+                    # The same joints (e.g. an updated URDF): go on from the published posture,
+                    # so that the IK and the limiter move from it to the new model's standing
+                    # (a jump to it would break the velocity limits). Other joints: the new
+                    # robot starts at its own standing posture.
+                    q0 = _carried_configuration(robot, self.robot, self._q)
             except BcrError as exn:
                 errors.append(f'new robot model not adopted: {exn}')
                 return
@@ -1178,6 +1184,18 @@ def _ready(future: Any) -> bool:
 def _standing(reference: StartState, feet: FootGeometry) -> PlanSample:
     from bcr_hop_planner.planner import standing_sample
     return standing_sample(reference, 0.0, feet)
+
+
+def _carried_configuration(robot: Any, previous: Any, q_previous: np.ndarray) -> np.ndarray:
+    """``q_previous`` of ``previous`` as a configuration of ``robot`` (same joint names).
+
+    The same base pose and the same joint positions, clamped into the new model's limits.
+    """
+    import pinocchio as pin
+    base = pin.XYZQUATToSE3(np.asarray(q_previous[:7], dtype=float)).homogeneous
+    joints = np.clip(np.asarray(previous.joint_positions(q_previous), dtype=float),
+                     robot.joint_position_lower, robot.joint_position_upper)
+    return np.array(robot.configuration_from_joints(base, joints), dtype=float)
 
 
 def _limiter(robot: Any) -> Any:

@@ -263,3 +263,29 @@ def test_a_robot_the_limiter_refuses_is_not_adopted_and_the_controller_goes_on()
     outputs = [controller.step(k / 100) for k in range(1, 6)]
     assert controller.robot is ROBOT
     assert [o.mode for o in outputs[1:]] == ['idle'] * 4, [o.error for o in outputs]
+
+
+def test_a_new_model_with_the_same_joints_takes_over_within_the_velocity_limits():
+    """An updated URDF of the same robot (thighs 1 cm longer: another standing posture) is
+    adopted at idle from the published posture, not by jumping to its own standing posture:
+    every published step stays within the velocity limits, and it settles standing."""
+    from bcr_hop_planner.robot_model import default_urdf_path, load_robot
+    with open(default_urdf_path(), encoding='utf-8') as stream:
+        text = stream.read()
+    longer = load_robot(urdf_xml=text.replace('<origin xyz="0 0 -0.12" rpy="0 0 0"/>',
+                                              '<origin xyz="0 0 -0.13" rpy="0 0 0"/>'))
+    dt = 1.0 / 500.0
+    controller = HopController(ROBOT, settings=ControllerSettings(control_rate_hz=500.0))
+    before = [controller.step(k * dt) for k in range(5)]
+    controller.set_robot(longer)
+    after = [controller.step(k * dt) for k in range(5, 400)]
+    assert controller.robot is longer and all(o.mode == 'idle' for o in after)
+    standing = np.asarray(longer.joint_positions(longer.standing_configuration(
+        controller.reference_state)))
+    jump = np.abs(standing - before[-1].joint_positions).max()
+    assert jump > 0.02  # the new standing posture is far from the old one (one tick apart)
+    positions = np.array([o.joint_positions for o in before[-1:] + after])
+    ratio = np.abs(np.diff(positions, axis=0)) / (dt * longer.joint_velocity_limit)
+    assert ratio.max() <= 1.0 + 1e-9, ratio.max()
+    np.testing.assert_allclose(after[-1].sample.com_position_in_world,
+                               longer.com_position(after[-1].q), atol=1e-5)
