@@ -77,6 +77,10 @@ class IkWeights:
         soft_progress: Once the COM and soles are met, stop when a step did not bring the
             weighted soft-task cost below this fraction of its previous value, in (0, 1].
         limit_passes: Clamp-and-re-solve passes for the joint limits, >= 0.
+        velocity_limits: Also bound each joint's motion in a tick by its URDF velocity limit
+            times ``dt`` (clamped and re-solved like the position limits), so that the IK
+            itself never asks for more; off by default (then ``safety.OutputLimiter`` scales
+            down what exceeds them, all joints alike).
 
     The COM and soles get 10: they must be met to 1e-6 whatever the soft tasks ask. The
     trunk / angular-momentum multipliers (0.03, 3) balance eq. 24 against eq. 25: a trunk
@@ -98,6 +102,7 @@ class IkWeights:
     step_tolerance: float = 1e-5
     soft_progress: float = 0.8
     limit_passes: int = 3
+    velocity_limits: bool = False
 
     def __post_init__(self) -> None:
         """Validate: finite, non-negative weights; positive damping and tolerances."""
@@ -117,6 +122,9 @@ class IkWeights:
             if not math.isfinite(value) or value <= 0.0:
                 raise IkError(f'{name} must be finite and > 0, got {name}={value}')
             object.__setattr__(self, name, value)
+        if not isinstance(self.velocity_limits, (bool, np.bool_)):
+            raise IkError(f'velocity_limits must be a bool, got {self.velocity_limits!r}')
+        object.__setattr__(self, 'velocity_limits', bool(self.velocity_limits))
         for name, low in (('max_iterations', 1), ('limit_passes', 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
@@ -178,8 +186,11 @@ class WeightedIk:
         self._length = robot.characteristic_length
         self._joint_q = np.asarray(robot.joint_q_indices)
         self._joint_v = joint_v
-        self._lower = np.asarray(robot.joint_position_lower)
-        self._upper = np.asarray(robot.joint_position_upper)
+        self._position_lower = np.asarray(robot.joint_position_lower)
+        self._position_upper = np.asarray(robot.joint_position_upper)
+        self._lower = self._position_lower  # bounds of this tick (velocity_limits: narrower)
+        self._upper = self._position_upper
+        self._velocity_limit = np.asarray(robot.joint_velocity_limit, dtype=float)
         self._posture = np.asarray(robot.reference_posture)
         self._left_id = robot.left_sole_frame_id
         self._right_id = robot.right_sole_frame_id
@@ -312,6 +323,12 @@ class WeightedIk:
         """
         q_prev = self._check(q_prev, sample, dt)
         model, data, w = self._model, self._data, self.weights
+        if w.velocity_limits:  # this tick's joint bounds: position and velocity limits
+            joints_prev = q_prev[self._joint_q]
+            reach = self._velocity_limit * (dt * (1.0 - 1e-9))  # inside: no limiter round-off
+            upper = np.minimum(self._position_upper, joints_prev + reach)
+            self._lower = np.minimum(np.maximum(self._position_lower, joints_prev - reach), upper)
+            self._upper = upper
         scale = self._row_scale
         s_trunk = w.trunk_attitude * float(sample.weight_trunk_attitude)
         s_momentum = (w.angular_momentum * float(sample.weight_angular_momentum)
