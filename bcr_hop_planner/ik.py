@@ -79,8 +79,12 @@ class IkWeights:
         limit_passes: Clamp-and-re-solve passes for the joint limits, >= 0.
         velocity_limits: Also bound each joint's motion in a tick by its URDF velocity limit
             times ``dt`` (clamped and re-solved like the position limits), so that the IK
-            itself never asks for more; off by default (then ``safety.OutputLimiter`` scales
-            down what exceeds them, all joints alike).
+            itself never asks for more. Off by default: then ``safety.OutputLimiter`` scales
+            down what exceeds them, all joints alike. Measured on the demo hops at 500 Hz:
+            on, the published COM stays within 0.02 mm of the plan (off: lags up to 8 mm
+            after landings) and the soles within 0.27 mm (off: 2.2 mm), but the clamped
+            joints cost the soft angular-momentum task: flight |L| up to 0.19 kg m^2/s on
+            the turning hop (off: 0.0035), which a real robot in flight cannot follow.
 
     The COM and soles get 10: they must be met to 1e-6 whatever the soft tasks ask. The
     trunk / angular-momentum multipliers (0.03, 3) balance eq. 24 against eq. 25: a trunk
@@ -325,10 +329,16 @@ class WeightedIk:
         model, data, w = self._model, self._data, self.weights
         if w.velocity_limits:  # this tick's joint bounds: position and velocity limits
             joints_prev = q_prev[self._joint_q]
-            reach = self._velocity_limit * (dt * (1.0 - 1e-9))  # inside: no limiter round-off
+            with np.errstate(over='ignore'):  # a huge dt: no velocity bound (inf)
+                reach = self._velocity_limit * (dt * (1.0 - 1e-9))  # inside: no limiter round-off
+            lower = np.maximum(self._position_lower, joints_prev - reach)
             upper = np.minimum(self._position_upper, joints_prev + reach)
-            self._lower = np.minimum(np.maximum(self._position_lower, joints_prev - reach), upper)
-            self._upper = upper
+            outside = lower > upper  # q_prev beyond a position limit: the position limit wins
+            if outside.any():
+                nearest = np.clip(joints_prev, self._position_lower, self._position_upper)
+                lower[outside] = nearest[outside]
+                upper[outside] = nearest[outside]
+            self._lower, self._upper = lower, upper
         scale = self._row_scale
         s_trunk = w.trunk_attitude * float(sample.weight_trunk_attitude)
         s_momentum = (w.angular_momentum * float(sample.weight_angular_momentum)

@@ -12,6 +12,7 @@ from bcr_hop_planner.config import ComState, HopGoal, HopParams, standing_start
 from bcr_hop_planner.controller import (ControllerSettings, HopController, plan_polylines,
                                         zmp_margin)
 from bcr_hop_planner.exceptions import ConfigError, IkError
+from bcr_hop_planner.ik import IkWeights
 from bcr_hop_planner.robot_model import default_robot
 
 RATE_HZ = 100.0  # coarse ticks keep the suite fast; the node runs the same code at 500-1000 Hz
@@ -281,7 +282,9 @@ def test_settings_are_validated():
 def test_the_optional_output_limiter_keeps_every_joint_within_its_urdf_limits(robot):
     from bcr_hop_planner.safety import check_joint_states
     dt = 0.002
-    controller = HopController(robot, settings=ControllerSettings(1 / dt, limit_output=True))
+    # the IK without its own velocity bound, so that the limiter has work to do
+    controller = HopController(robot, settings=ControllerSettings(1 / dt, limit_output=True),
+                               ik_weights=IkWeights(velocity_limits=False))
     controller.push_goals([goal(0.04), goal(0.04, 0.03, 0.3)])  # the demo's turning hops
     outs = [controller.step(k * dt) for k in range(650)]
     assert controller.hops_completed == 2
@@ -425,7 +428,7 @@ def test_the_limiter_filters_the_published_command_and_never_becomes_the_iks_sta
     runs = []
     for limit_output in (False, True):
         controller = HopController(robot, settings=ControllerSettings(
-            1 / dt, limit_output=limit_output))
+            1 / dt, limit_output=limit_output), ik_weights=IkWeights(velocity_limits=False))
         controller.push_goals([goal(0.04), goal(0.0)])
         runs.append([controller.step(k * dt) for k in range(520)])
     raw, limited = runs
@@ -539,3 +542,24 @@ def test_the_lookahead_process_gives_bit_identical_outputs(robot):
     assert [_tick_fingerprint(out) for out in ahead] == [_tick_fingerprint(out) for out in plain]
     assert ahead_controller.lookahead_hits > 0.5 * len(ahead), ahead_controller.lookahead_hits
 
+
+
+def test_the_velocity_bounded_ik_needs_no_limiter_and_keeps_the_com_on_the_plan(robot):
+    """With ``velocity_limits`` the IK bounds each joint's motion per tick by its URDF velocity
+    limit (and re-solves the tasks with the others): on the demo's turning hops the limiter
+    never acts and the whole-body COM stays on the plan; without it (the default) the limiter
+    scales ~25 % of the ticks down and the COM lags the plan by millimetres."""
+    dt = 0.002
+    results = {}
+    for bounded in (True, False):
+        controller = HopController(robot, settings=ControllerSettings(1 / dt),
+                                   ik_weights=IkWeights(velocity_limits=bounded))
+        controller.push_goals([goal(0.04), goal(0.04, 0.03, 0.3)])
+        outs = [controller.step(k * dt) for k in range(650)]
+        assert controller.hops_completed == 2
+        lag = max(float(np.linalg.norm(robot.com_position(o.q) - o.sample.com_position_in_world))
+                  for o in outs)
+        results[bounded] = (sum(bool(o.limit_message) for o in outs) / len(outs), lag)
+    (limited_bounded, lag_bounded), (limited_raw, lag_raw) = results[True], results[False]
+    assert limited_bounded == 0.0 and lag_bounded < 1e-4, results
+    assert limited_raw > 0.1 and lag_raw > 1e-3, results

@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from bcr_hop_planner.config import HopGoal, HopParams, standing_start
 from bcr_hop_planner.exceptions import BcrError, IkError
-from bcr_hop_planner.ik import IkResult, MAX_ABS_INPUT, WeightedIk
+from bcr_hop_planner.ik import IkWeights, IkResult, MAX_ABS_INPUT, WeightedIk
 from bcr_hop_planner.planner import plan_hop
 from bcr_hop_planner.robot_model import default_robot
 from bcr_hop_planner.sample import PHASES, PlanSample, sole_transform
@@ -29,6 +29,8 @@ FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=400
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 ROBOT = default_robot()
 IK = WeightedIk(ROBOT)
+# With the per-tick velocity bound (ik.velocity_limits)
+IK_BOUNDED = WeightedIk(ROBOT, IkWeights(velocity_limits=True))
 STAND = standing_start()
 Q_STAND = np.array(ROBOT.standing_configuration(STAND))
 LOWER, UPPER = ROBOT.joint_position_lower, ROBOT.joint_position_upper
@@ -82,8 +84,9 @@ def samples(draw, reach: float = 0.05) -> PlanSample:
         support_polygon_in_world=np.zeros((0, 2)))
 
 
-def check_result(result: IkResult, q_prev: np.ndarray, dt: float) -> None:
-    """Every invariant of an IK result."""
+def check_result(result: IkResult, q_prev: np.ndarray, dt: float,
+                 velocity_bounded: bool = False) -> None:
+    """Every invariant of an IK result (``velocity_bounded``: of ``IK_BOUNDED``)."""
     q, v = np.asarray(result.q), np.asarray(result.v)
     assert q.shape == (ROBOT.nq,) and v.shape == (ROBOT.nv,)
     assert np.all(np.isfinite(q)) and np.all(np.isfinite(v))
@@ -100,6 +103,12 @@ def check_result(result: IkResult, q_prev: np.ndarray, dt: float) -> None:
         assert math.isfinite(value) and value >= 0.0, (key, value)
     assert isinstance(result.converged, bool) and result.iterations >= 0
     assert not q.flags.writeable and not v.flags.writeable
+    # IK_BOUNDED bounds each joint's motion by its velocity limit (a joint that started
+    # outside its position limits is brought inside first)
+    if velocity_bounded:
+        inside = (prev_joints >= LOWER) & (prev_joints <= UPPER)
+        reach = ROBOT.joint_velocity_limit * dt
+        assert np.all(np.abs(joints - prev_joints)[inside] <= reach[inside] * (1 + 1e-9) + 1e-15)
 
 
 def solve_or_ik_error(q_prev, sample, dt) -> str:
@@ -126,6 +135,26 @@ def test_random_configurations_and_reachable_or_unreachable_samples_give_finite_
     run()
     assert outcomes['IkError'] == 0, outcomes  # every input here is valid
     assert outcomes['converged'] > 5 and outcomes['best_effort'] > 100, outcomes
+
+
+def test_with_velocity_limits_random_inputs_give_finite_results_within_both_limits():
+    """ik.velocity_limits: for random configurations (also outside the position limits),
+    targets and time steps, a finite result with every joint inside its position limits and
+    moved at most its velocity limit times dt (unless it had to come back inside)."""
+    outcomes: Counter = Counter()
+
+    @FUZZ
+    @given(configurations(), st.sampled_from([0.01, 0.05, 0.3, 3.0]), st.data(),
+           st.sampled_from([1e-4, DT, 0.1, 1e300]))
+    def run(q_prev, reach, data, dt):
+        with warnings.catch_warnings():
+            warnings.simplefilter('error')
+            result = IK_BOUNDED.solve(q_prev, data.draw(samples(reach)), dt)
+        check_result(result, q_prev, dt, velocity_bounded=dt < 1.0)
+        outcomes['converged' if result.converged else 'best_effort'] += 1
+
+    run()
+    assert outcomes['best_effort'] > 50, outcomes
 
 
 def test_chained_ticks_towards_an_unreachable_target_stay_finite_and_inside_the_limits():
