@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Odometry
+from nodeproc import node_environment, stop_process
 import numpy as np
 import pytest
 import rclpy
@@ -26,24 +26,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, '.venv', 'bin')
 PARAMS_FILE = os.path.join(ROOT, 'config', 'planner.yaml')
 TIMEOUT_S = 30.0
-
-
-def environment() -> dict[str, str]:
-    env = dict(os.environ)  # conftest set ROS_DOMAIN_ID and LOCALHOST discovery
-    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['ROS_DOMAIN_ID']
-    env['AMENT_PREFIX_PATH'] = os.path.join(ROOT, '.venv')
-    return env
-
-
-def stop(process: subprocess.Popen) -> int:
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-    return process.returncode
 
 
 class Probe:
@@ -87,12 +69,12 @@ class Probe:
 
     def command(self, args: list[str], process: subprocess.Popen) -> str:
         """Run a command while spinning (the COM estimate keeps flowing); return its output."""
-        command = subprocess.Popen(args, env=environment(), stdout=subprocess.PIPE,
+        command = subprocess.Popen(args, env=node_environment(), stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True)
         try:
             self.spin_until(lambda: command.poll() is not None, ' '.join(args), process)
         finally:
-            stop(command)
+            stop_process(command)
         output = command.stdout.read()
         assert command.returncode == 0, output
         return output
@@ -108,7 +90,7 @@ def test_the_node_process_hops_to_goals_and_survives_a_bad_one():
     process = subprocess.Popen(
         [os.path.join(BIN, 'planner_node'), '--ros-args', '--params-file', PARAMS_FILE,
          '-p', 'com_state_timeout_s:=0.2'],
-        env=environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        env=node_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     probe = Probe()
     output = ''
     code = None
@@ -147,7 +129,7 @@ def test_the_node_process_hops_to_goals_and_survives_a_bad_one():
                     assert marker.scale.x > 0 and marker.color.a > 0
     finally:
         probe.close()
-        code = stop(process)
+        code = stop_process(process)
         output = process.stdout.read() if process.stdout else ''
     assert code == 0, output
     assert 'goal rejected (invalid)' in output
@@ -161,7 +143,7 @@ def test_the_goal_command_parses_sequences_and_refuses_bad_ones():
 
 
 def test_the_goal_command_gives_up_when_no_node_listens():
-    env = environment()
+    env = node_environment()
     env['ROS_DOMAIN_ID'] = str((int(env['ROS_DOMAIN_ID']) + 50) % 100 or 1)  # nobody there
     sent = subprocess.run([os.path.join(BIN, 'bcr-hop'), 'goal', '--x', '0.05', '--timeout',
                            '0.5'], env=env, capture_output=True, text=True, timeout=60)
@@ -171,6 +153,6 @@ def test_the_goal_command_gives_up_when_no_node_listens():
 def test_a_bad_parameter_stops_the_node_at_start_with_the_reason():
     result = subprocess.run(
         [os.path.join(BIN, 'planner_node'), '--ros-args', '--params-file', PARAMS_FILE,
-         '-p', 'hop.T2:=0.1'], env=environment(), capture_output=True, text=True, timeout=60)
+         '-p', 'hop.T2:=0.1'], env=node_environment(), capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert 'T2' in result.stdout and 'T1' in result.stdout

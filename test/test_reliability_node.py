@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -24,6 +23,7 @@ from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 import lockstep
 from lockstep import DT_NS, RATE_HZ
+from nodeproc import node_environment, stop_process
 import numpy as np
 import pytest
 import rclpy
@@ -540,13 +540,6 @@ def test_ros_fuzz_with_the_default_parameters_keeps_joint_velocities_within_limi
 
 
 # ------------------------------------------------------------------ floods (subprocess)
-def environment() -> dict[str, str]:
-    env = dict(os.environ)  # conftest set ROS_DOMAIN_ID and LOCALHOST discovery
-    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['ROS_DOMAIN_ID']
-    env['AMENT_PREFIX_PATH'] = os.path.join(ROOT, '.venv')
-    return env
-
-
 def start_node(*params: str) -> subprocess.Popen:
     """planner_node with the shipped params file; its log goes to a file (a flood of warnings
     must not fill a pipe nobody reads and block the node)."""
@@ -554,7 +547,7 @@ def start_node(*params: str) -> subprocess.Popen:
     for param in params:
         args += ['-p', param]
     log = tempfile.TemporaryFile(mode='w+')
-    process = subprocess.Popen(args, env=environment(), stdout=log, stderr=subprocess.STDOUT,
+    process = subprocess.Popen(args, env=node_environment(), stdout=log, stderr=subprocess.STDOUT,
                                text=True)
     process.log = log
     return process
@@ -562,13 +555,7 @@ def start_node(*params: str) -> subprocess.Popen:
 
 def stop_node(process: subprocess.Popen) -> str:
     """SIGINT (then kill), and return the node's log."""
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+    stop_process(process)
     process.log.seek(0)
     output = process.log.read()
     process.log.close()

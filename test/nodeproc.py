@@ -1,0 +1,32 @@
+"""Helpers of the tests that start ``planner_node`` (or another ROS process) as a subprocess."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def node_environment(ament_prefix: str = os.path.join(ROOT, '.venv')) -> dict[str, str]:
+    """This process's environment for a ROS subprocess: discovery on this host (conftest set
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and this run's ROS_DOMAIN_ID) and the ament index
+    of ``ament_prefix``."""
+    env = dict(os.environ)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['ROS_DOMAIN_ID']
+    env['AMENT_PREFIX_PATH'] = ament_prefix
+    return env
+
+
+def stop_process(process: subprocess.Popen, timeout_s: float = 10.0) -> int:
+    """SIGINT (as Ctrl-C or ``ros2 run`` do), kill if it has not ended after ``timeout_s``;
+    return the exit code."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+    return process.returncode
