@@ -134,6 +134,7 @@ class HopPlannerNode(Node):
         self._deferred: list = []  # (function, args) run after the tick's outputs are out
         self._lookahead: Any = None  # LookaheadProcess (wall clock, parameter lookahead)
         self._lookahead_stopped = False
+        self._lookahead_announced = False  # 'lookahead process ... running' logged
         self._goals_polled_k = 0  # last tick that took in a goal (or tried when forced)
         self._lookahead_fed_k = 0  # last tick that fed the lookahead
         self._log_state: dict[str, tuple[float, int]] = {}  # key: (last logged, held back)
@@ -565,6 +566,10 @@ class HopPlannerNode(Node):
         process = self._lookahead
         if self._lookahead_stopped:
             return
+        if not self._lookahead_announced and process.state == 'running':
+            self._lookahead_announced = True
+            self._log_throttled('info', 'lookahead_running',
+                                f'lookahead process {process.pid} running')
         if process.busy:
             entries = process.poll()
             if entries is not None:

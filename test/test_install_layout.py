@@ -49,7 +49,9 @@ def check_layout(prefix: str) -> None:
 
 
 def check_node_starts(executable: str, prefix: str) -> None:
-    """Start the node from the looked-up executable, wait for its banner, stop it with SIGINT."""
+    """Start the node from the looked-up executable, wait for its banner and for its
+    lookahead process (``python -m bcr_hop_planner.lookahead`` from this layout), stop it with
+    SIGINT."""
     params = os.path.join(prefix, 'share', PACKAGE, 'config', 'planner.yaml')
     process = subprocess.Popen([executable, '--ros-args', '--params-file', params],
                                env=environment(prefix), stdout=subprocess.PIPE,
@@ -62,9 +64,11 @@ def check_node_starts(executable: str, prefix: str) -> None:
             if not line and process.poll() is not None:
                 break
             lines.append(line)
-            if 'planner_node: 20 joints' in line:
+            if 'lookahead process' in line:
                 break
         assert any('planner_node: 20 joints' in line for line in lines), ''.join(lines)
+        assert any('lookahead process' in line and line.rstrip().endswith('running')
+                   for line in lines), ''.join(lines)
     finally:
         stop_process(process)
     assert process.returncode == 0
