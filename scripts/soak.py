@@ -43,8 +43,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--hop', type=float, default=0.03, help='hop length, back and forth [m]')
     parser.add_argument('--realtime-priority', type=int, default=0,
                         help='SCHED_FIFO priority of the control thread (0 = off)')
-    parser.add_argument('--limit-output', action='store_true',
-                        help='run the node with limit_output:=true')
+    parser.add_argument('--raw-output', action='store_true',
+                        help='run the node with limit_output:=false (the limiter is on by default)')
     parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (5..95)')
     parser.add_argument('--json', default='', help='write every sample and the summary here')
     return parser.parse_args(argv)
@@ -88,8 +88,8 @@ def main(argv=None) -> int:
     command = [node_bin, '--ros-args', '--params-file', PARAMS_FILE,
                '-p', f'control_rate_hz:={args.rate}', '-p', 'com_state_timeout_s:=0.2',
                '-p', f'realtime_priority:={args.realtime_priority}']
-    if args.limit_output:
-        command += ['-p', 'limit_output:=true']
+    if args.raw_output:
+        command += ['-p', 'limit_output:=false']
     log = tempfile.NamedTemporaryFile('w+', prefix='soak_node_', suffix='.log', delete=False)
     print(f'soak: {args.minutes} min at {args.rate} Hz, ROS_DOMAIN_ID={domain}, '
           f'node log {log.name}\n  {" ".join(command)}', flush=True)
@@ -187,7 +187,7 @@ def main(argv=None) -> int:
         warm = [s for s in samples if s['t_s'] >= WARMUP_S] or samples
         last = samples[-1]
         summary = {
-            'minutes': args.minutes, 'rate_hz': args.rate, 'limit_output': args.limit_output,
+            'minutes': args.minutes, 'rate_hz': args.rate, 'limit_output': not args.raw_output,
             'realtime_priority': args.realtime_priority,
             'rss_start_mib': samples[0]['rss_mib'], 'rss_after_warmup_mib': warm[0]['rss_mib'],
             'rss_end_mib': last['rss_mib'],
