@@ -44,7 +44,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--realtime-priority', type=int, default=0,
                         help='SCHED_FIFO priority of the control thread (0 = off)')
     parser.add_argument('--raw-output', action='store_true',
-                        help='run the node with limit_output:=false (the limiter is on by default)')
+                        help='run the node with limit_output:=false (default: limiter on)')
     parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (5..95)')
     parser.add_argument('--json', default='', help='write every sample and the summary here')
     return parser.parse_args(argv)
