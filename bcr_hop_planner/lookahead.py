@@ -26,6 +26,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 from typing import Any, Optional
 
 import numpy as np
@@ -34,6 +35,7 @@ from bcr_hop_planner.controller import (_Tracked, compute_lookahead, LookaheadRe
                                         LookaheadSegment)
 from bcr_hop_planner.exceptions import BcrError
 
+STALL_S = 1.0  # a request unanswered this long: the child is 'stalled' [s]
 PLANS_KEPT = 8  # plans the child keeps (the hop in flight and the next one are enough)
 RESIDUAL_NAMES = ('com', 'left_sole', 'right_sole', 'left_sole_position', 'left_sole_rotation',
                   'right_sole_position', 'right_sole_rotation', 'trunk', 'angular_momentum')
@@ -86,6 +88,7 @@ class LookaheadProcess:
         self._plans: OrderedDict[int, bool] = OrderedDict()
         self._pending: Optional[tuple[LookaheadRequest, Any]] = None
         self.requests_sent = 0
+        self._sent_at = 0.0
         self.last_error = ''  # what the child reported with its last answer
 
     @property
@@ -95,13 +98,24 @@ class LookaheadProcess:
 
     @property
     def state(self) -> str:
-        """``'starting'``, ``'running'``, or ``'stopped (exit code N)'`` (for good)."""
+        """The child's state.
+
+        ``'starting'``, ``'running'``, ``'stalled (...)'`` (a request unanswered for more than
+        ``STALL_S``: the ticks compute their IK meanwhile), or ``'stopped (exit code N)'`` (for
+        good).
+        """
         code = self._process.poll()
         if code is not None:
             return f'stopped (exit code {code})'
         if not self._ready:
             self._take_ready()
-        return 'running' if self._ready else 'starting'
+        if not self._ready:
+            return 'starting'
+        if self._pending is not None:
+            waited = time.monotonic() - self._sent_at
+            if waited > STALL_S:
+                return f'stalled (no answer for {waited:.1f} s)'
+        return 'running'
 
     def _take_ready(self) -> None:
         try:
@@ -158,6 +172,7 @@ class LookaheadProcess:
         if robot_message is not None:
             self._robot_serial = request.robot_serial
         self._pending = (request, robot)
+        self._sent_at = time.monotonic()
         self.requests_sent += 1
         return True
 

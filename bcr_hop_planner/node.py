@@ -135,6 +135,7 @@ class HopPlannerNode(Node):
         self._lookahead: Any = None  # LookaheadProcess (wall clock, parameter lookahead)
         self._lookahead_stopped = False
         self._lookahead_announced = False  # 'lookahead process ... running' logged
+        self._lookahead_stall_logged = False
         self._goals_polled_k = 0  # last tick that took in a goal (or tried when forced)
         self._lookahead_fed_k = 0  # last tick that fed the lookahead
         self._log_state: dict[str, tuple[float, int]] = {}  # key: (last logged, held back)
@@ -571,8 +572,16 @@ class HopPlannerNode(Node):
             self._log_throttled('info', 'lookahead_running',
                                 f'lookahead process {process.pid} running')
         if process.busy:
+            if not self._lookahead_stall_logged and k % LOOKAHEAD_FORCE_TICKS == 0:
+                state = process.state
+                if state.startswith('stalled'):  # logged once per stall
+                    self._lookahead_stall_logged = True
+                    self._log_throttled('warning', 'lookahead_stalled',
+                                        f'lookahead process {state}: the ticks compute their '
+                                        f'IK themselves meanwhile')
             entries = process.poll()
             if entries is not None:
+                self._lookahead_stall_logged = False
                 with self._lock:
                     self.controller.add_lookahead(entries)
                 if process.last_error:

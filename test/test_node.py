@@ -394,3 +394,36 @@ def test_if_the_lookahead_process_dies_the_ticks_compute_their_ik_and_say_so(con
         assert node.controller.lookahead_hits == 0
     finally:
         node.destroy_node()
+
+
+def test_a_stalled_lookahead_process_is_reported_and_the_ticks_go_on_until_it_answers(context):
+    import os
+    import signal
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('control_rate_hz', value=200)])
+    process = node._lookahead
+    try:
+        deadline = time.monotonic() + TIMEOUT_S
+        while process.state == 'starting' and time.monotonic() < deadline:
+            time.sleep(0.05)
+        os.kill(process.pid, signal.SIGSTOP)  # alive, but it answers nothing
+        try:
+            ticks0, hits0 = node.ticks, node.controller.lookahead_hits
+            with node._lock:
+                node.controller.push_goals([rm.goal_from_pose(p) for p in rm.goal_poses(
+                    [(0.03, 0.0, 0.0)])])
+            deadline = time.monotonic() + TIMEOUT_S
+            while not process.state.startswith('stalled') and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert process.state.startswith('stalled'), process.state
+            time.sleep(0.3)
+            assert node.ticks - ticks0 >= 200 * 1.0  # the ticks went on, computing their IK
+            assert node.controller.lookahead_hits - hits0 < 40  # (what was computed before)
+            assert node._lookahead_stall_logged
+        finally:
+            os.kill(process.pid, signal.SIGCONT)
+        _hop_in_wall_clock(node, 2)  # answers again: hits resume
+        assert process.state == 'running' and not node._lookahead_stall_logged
+        assert node.controller.lookahead_hits - hits0 > 50
+    finally:
+        node.destroy_node()
