@@ -254,11 +254,21 @@ class HopPlannerNode(Node):
         self._log_state[key] = (now, 0)
         if held:
             text += f' ({held} more like it in the last {now - last:.1f} s)'
-        log = getattr(self.get_logger(), level)
         if threading.current_thread() is self._thread and len(self._deferred) < MAX_DEFERRED:
-            self._deferred.append((log, (text,)))  # after the tick's outputs, in its slack
+            self._deferred.append((self._emit_log, (level, text)))  # in the tick's slack
         else:
-            log(text)
+            self._emit_log(level, text)
+
+    def _emit_log(self, level: str, text: str) -> None:
+        # One call site per severity: rclpy refuses a call site whose severity changes
+        # ("Logger severity cannot be changed between calls.", a ValueError).
+        logger = self.get_logger()
+        if level == 'error':
+            logger.error(text)
+        elif level == 'warning':
+            logger.warning(text)
+        else:
+            logger.info(text)
 
     # ------------------------------------------------------------------ time
     def tick_stamp_ns(self, k: int) -> int:

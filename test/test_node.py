@@ -427,3 +427,26 @@ def test_a_stalled_lookahead_process_is_reported_and_the_ticks_go_on_until_it_an
         assert node.controller.lookahead_hits - hits0 > 50
     finally:
         node.destroy_node()
+
+
+def test_log_lines_of_every_severity_from_the_control_thread_are_all_printed(context):
+    """rclpy refuses a call site whose severity changes (a ValueError): the node's own
+    throttled logging has one call site per severity, so an info, a warning and an error in a
+    row from the control thread (deferred to the slack) all come out."""
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('control_rate_hz', value=200)])
+    printed = []
+    try:
+        node._emit_log = lambda level, text, emit=node._emit_log: (
+            printed.append(level), emit(level, text))
+        with node._lock:  # run from the control thread: queue three lines in the slack
+            node._deferred.append((node._log_throttled, ('info', 'a', 'an info line')))
+            node._deferred.append((node._log_throttled, ('warning', 'b', 'a warning line')))
+            node._deferred.append((node._log_throttled, ('error', 'c', 'an error line')))
+        deadline = time.monotonic() + TIMEOUT_S
+        while len(printed) < 3 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert printed == ['info', 'warning', 'error']
+        assert 'tick_failed' not in node._log_state  # no ValueError in the control loop
+    finally:
+        node.destroy_node()
