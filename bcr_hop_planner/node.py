@@ -10,7 +10,14 @@ Timing:
   ``t0 + k * 1e9 // control_rate_hz`` ns (absolute schedule on the monotonic clock, ``t0`` =
   node clock at start), so there is no drift and a late tick does not shift later ones. If the
   thread falls more than ``MAX_BACKLOG_S`` behind it drops the backlog (counted in
-  ``ticks_skipped``). Subscriptions and services are served by the executor thread.
+  ``ticks_skipped``). Each period: the plan worker is parked ``GATE_LEAD_NS`` before the
+  tick; the tick (``controller.step`` + publishing) mostly takes an IK computed ahead by the
+  lookahead process (:mod:`bcr_hop_planner.lookahead`); then, in the slack, each only if
+  enough of the period is left: deferred diagnostics and log lines, the lookahead feed, the
+  GC (automatic GC off in :func:`main`), and, with the worker running again, the goals
+  (``hop_goal``/``hop_goals`` and ``com_state`` are polled by the control thread, not
+  callbacks). Services, parameters and ``robot_description`` are served by the executor
+  thread.
 - **Sim time** (``use_sim_time`` true): lockstep with ``/clock``; on each message every tick
   with ``t_k = t0 + k * dt <= clock`` runs (``t0`` = first clock seen), stamped ``t_k``.
 
