@@ -56,12 +56,16 @@ class LookaheadProcess:
         weights: The controller's ``IkWeights``.
         robot: The robot to load at once (so that the first request does not wait for it),
             with its ``HopController.robot_serial``; or None.
+        realtime_priority: SCHED_FIFO priority of the child if >= 1 (below the control
+            thread's: it never preempts it, and other processes do not starve it);
+            SCHED_BATCH otherwise, or if refused.
 
     Raises:
         BcrError: The child process cannot be started.
     """
 
-    def __init__(self, weights: Any, robot: Any = None, robot_serial: int = 0) -> None:
+    def __init__(self, weights: Any, robot: Any = None, robot_serial: int = 0,
+                 realtime_priority: int = 0) -> None:
         parent, child = socket.socketpair()
         env = dict(os.environ)
         env['PYTHONPATH'] = os.pathsep.join(
@@ -69,7 +73,8 @@ class LookaheadProcess:
             + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
         try:
             self._process = subprocess.Popen(
-                [sys.executable, '-m', 'bcr_hop_planner.lookahead', str(child.fileno())],
+                [sys.executable, '-m', 'bcr_hop_planner.lookahead', str(child.fileno()),
+                 str(int(realtime_priority))],
                 pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
         except OSError as exn:
             parent.close()
@@ -330,20 +335,34 @@ def serve(conn: Connection) -> None:
         conn.send_bytes(pickle.dumps(pack(entries) + (error,), protocol=pickle.HIGHEST_PROTOCOL))
 
 
+def _set_scheduler(priority: int) -> None:
+    """Schedule this process: SCHED_FIFO ``priority`` if >= 1 and allowed, else SCHED_BATCH.
+
+    SCHED_FIFO with a real-time node: below its control thread, so that it never preempts
+    it, and other processes cannot starve it. Not SCHED_OTHER: woken by a request, a
+    SCHED_OTHER child preempted the control thread on its core for ~1.6 ms (measured: 30 of
+    30 slow sends in 4 s at 1 kHz, 0 with SCHED_BATCH, which has no wake-up preemption). Not
+    SCHED_IDLE: it starves under load (9 % of the ticks served in bench_node, against ~95 %).
+    """
+    if priority >= 1:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            return
+        except (AttributeError, OSError):  # refused: the node runs without it too
+            pass
+    try:
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except (AttributeError, OSError):  # not Linux
+        pass
+
+
 def main(argv: Optional[list[str]] = None) -> int:
-    """Entry point of the child process: ``python -m bcr_hop_planner.lookahead <fd>``."""
+    """Entry point of the child: ``python -m bcr_hop_planner.lookahead <fd> [<priority>]``."""
     argv = sys.argv[1:] if argv is None else argv
     # Ctrl-C in a terminal reaches the whole process group: the node stops the child itself
     # (and the child stops at EOF if the node dies).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        # SCHED_BATCH: waking up (a request arrives), a SCHED_OTHER child preempts the control
-        # thread on its core for ~1.6 ms (measured: 30 of 30 slow sends in 4 s at 1 kHz, 0
-        # with SCHED_BATCH, which has no wake-up preemption; SCHED_IDLE also has none but
-        # starves under load: 9 % of the ticks served in bench_node, vs ~95 %).
-        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
-    except (AttributeError, OSError):  # not Linux
-        pass
+    _set_scheduler(int(argv[1]) if len(argv) > 1 else 0)
     from bcr_hop_planner import lookahead  # not __main__: PlanRef must be the package's class
     lookahead.serve(Connection(int(argv[0])))
     return 0

@@ -210,8 +210,9 @@ class HopPlannerNode(Node):
             if config.lookahead:
                 from bcr_hop_planner.lookahead import LookaheadProcess
                 try:
-                    self._lookahead = LookaheadProcess(config.ik_weights, robot,
-                                                       controller.robot_serial)
+                    self._lookahead = LookaheadProcess(
+                        config.ik_weights, robot, controller.robot_serial,
+                        config.realtime_priority - 3 if config.realtime_priority > 3 else 0)
                 except BcrError as exn:
                     self.get_logger().warning(f'lookahead off: {exn}')
             self._thread = threading.Thread(target=self._control_loop, name='bcr_control',
