@@ -6,11 +6,12 @@ it. In one Python process that computation would compete with the ticks for the 
 :class:`LookaheadProcess` runs it in a child Python process (``python -m
 bcr_hop_planner.lookahead``, talking over a socket pair): the child rebuilds the robot from its
 URDF text and re-plans each hop from the plan's own inputs (``plan_hop`` is a pure function),
-so only small messages cross. The child runs at ``SCHED_BATCH``, so that waking it up does not
-preempt the control thread (under full load it falls behind and the ticks compute their IK
-themselves). The controller uses an entry only when its inputs are exactly
-the tick's (see ``HopController.lookahead_request``); the child computes with the same code
-and libraries, and a test checks that the outputs are bit-identical with and without it.
+so only small messages cross. With a real-time node the child runs at SCHED_FIFO below the
+control thread, else at SCHED_BATCH, so that waking it up never preempts the control thread
+(see ``_set_scheduler``; when it falls behind, the ticks compute their IK themselves). The
+controller uses an entry only when its inputs are exactly the tick's (see
+``HopController.lookahead_request``); the child computes with the same code and libraries,
+and a test checks that the outputs are bit-identical with and without it.
 
 No ROS here: the node owns one :class:`LookaheadProcess` in wall-clock mode.
 """
