@@ -243,8 +243,15 @@ class HopPlannerNode(Node):
                 polylines(result)
                 return result
             return _GatedFuture(self._worker.submit(work), self._worker)
-        future = self._worker.submit(job)
-        self._worker.submit(lambda: polylines(future.result()))  # after the plan (one thread)
+        done: list = []
+
+        def plan() -> Any:
+            result = job()
+            done.append(result)
+            return result
+        future = self._worker.submit(plan)
+        # after the plan (one worker thread); not future.result(): see PlanWorker._park
+        self._worker.submit(lambda: polylines(done[0]) if done else None)
         return _GatedFuture(future, self._worker)
 
     def _log_throttled(self, level: str, key: str, text: str, period_s: float = 1.0) -> None:
@@ -876,8 +883,25 @@ class PlanWorker:
             sys.setprofile(None)
 
     def _park(self, frame: Any, event: str, arg: Any) -> None:
-        if not self._open.is_set():
+        # Never inside the code of locks, futures and imports: parked there, the worker would
+        # hold a lock the control thread may need (a tick calling Future.done() on a plan
+        # future whose result() the worker was parked in deadlocked the node: soak, 92 s).
+        if not self._open.is_set() and frame.f_code.co_filename not in _NO_PARK_FILES:
             self._open.wait()
+
+
+def _no_park_files() -> frozenset:
+    import concurrent.futures._base
+    import concurrent.futures.thread
+    import logging
+    import queue
+    files = {module.__file__ for module in (threading, concurrent.futures._base,
+                                            concurrent.futures.thread, logging, queue)}
+    return frozenset(files | {'<frozen importlib._bootstrap>',
+                              '<frozen importlib._bootstrap_external>'})
+
+
+_NO_PARK_FILES = _no_park_files()
 
 
 class _GatedFuture:

@@ -450,3 +450,31 @@ def test_log_lines_of_every_severity_from_the_control_thread_are_all_printed(con
         assert 'tick_failed' not in node._log_state  # no ValueError in the control loop
     finally:
         node.destroy_node()
+
+
+def test_the_gated_plan_worker_never_parks_holding_a_future_lock():
+    """Regression (a deadlock in a 1 kHz soak after 92 s): a worker job waiting on a future
+    while the gate closes must not park inside Future.result() holding the future's lock, or
+    the control thread's Future.done() on it blocks for ever."""
+    from bcr_hop_planner.node import PlanWorker
+    worker = PlanWorker(gated=True)
+    worker.start()
+    first = worker.submit(lambda: 'plan')
+    assert first.result(timeout=TIMEOUT_S) == 'plan'
+    stop = threading.Event()
+    looping = worker.submit(lambda: [first.result() for _ in iter(stop.is_set, True)])
+    try:
+        for _ in range(300):  # close and open the gate like the ticks do, probing each time
+            worker.hold()
+            time.sleep(0.0005)
+            probe = threading.Thread(target=first.done, daemon=True)
+            probe.start()
+            probe.join(1.0)
+            assert not probe.is_alive(), 'the worker is parked holding the future lock'
+            worker.release()
+            time.sleep(0.0005)
+    finally:
+        stop.set()
+        worker.release()
+        looping.result(timeout=TIMEOUT_S)
+        worker.close()
