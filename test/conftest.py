@@ -10,3 +10,15 @@ if 'BCR_TEST_DOMAIN_ID' in os.environ:
     os.environ['ROS_DOMAIN_ID'] = os.environ['BCR_TEST_DOMAIN_ID']
 else:
     os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
+
+import pytest  # noqa: E402 - after the environment above, which rclpy reads at import
+
+
+@pytest.fixture()
+def context():
+    """A private rclpy context (init, then shut down after the test)."""
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)

@@ -31,14 +31,6 @@ T0_NS = 5_000_000_000
 AHEAD_TICKS = round(rm_params.SPECS_BY_NAME['plan_ahead_s'].default * RATE_HZ)  # >= 1
 
 
-@pytest.fixture()
-def context():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.try_shutdown(context=context)
-
-
 def goal_msg(x: float, y: float = 0.0, yaw: float = 0.0, frame: str = 'world',
              stamp_ns: int = 0) -> PoseStamped:
     return PoseStamped(header=rm.header(stamp_ns, frame), pose=rm.goal_poses([(x, y, yaw)])[0])

@@ -81,14 +81,6 @@ class Lockstep(lockstep.Lockstep):
 
 
 @pytest.fixture()
-def context():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.try_shutdown(context=context)
-
-
-@pytest.fixture()
 def run(context):
     harness = Lockstep(context)
     yield harness

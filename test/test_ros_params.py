@@ -21,14 +21,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(ROOT, 'config', 'planner.yaml')
 
 
-@pytest.fixture()
-def context():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.try_shutdown(context=context)
-
-
 def test_every_dataclass_field_is_a_parameter_with_a_description_and_unit():
     names = {spec.name for spec in ros_params.PARAMETER_SPECS}
     assert {f'hop.{f.name}' for f in fields(HopParams)} <= names
