@@ -1,10 +1,11 @@
-"""Helpers of the tests that start ``planner_node`` (or another ROS process) as a subprocess."""
+"""Helpers of the tests that start ``planner_node``, or another process, as a subprocess."""
 
 from __future__ import annotations
 
 import os
 import signal
 import subprocess
+import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -30,3 +31,12 @@ def stop_process(process: subprocess.Popen, timeout_s: float = 10.0) -> int:
             process.kill()
             process.wait()
     return process.returncode
+
+
+def wait_for_lookahead(process, timeout_s: float = 60.0) -> None:
+    """Wait until a ``LookaheadProcess`` is running (the child imports numpy and pinocchio and
+    loads the robot first); assert it is."""
+    deadline = time.monotonic() + timeout_s
+    while process.state == 'starting' and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert process.state == 'running', process.state

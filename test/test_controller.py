@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 
+from nodeproc import wait_for_lookahead
 import numpy as np
 import pytest
 
@@ -514,10 +515,7 @@ def test_the_lookahead_process_gives_bit_identical_outputs(robot):
     re-planned from their inputs): bit-identical outputs, most ticks served from it."""
     from bcr_hop_planner.lookahead import LookaheadProcess
     process = LookaheadProcess(make(robot)._ik_weights)
-    deadline = time.monotonic() + 60.0
-    while process.state == 'starting' and time.monotonic() < deadline:
-        time.sleep(0.05)  # the child imports numpy and pinocchio first
-    assert process.state == 'running'
+    wait_for_lookahead(process)
 
     def feed(controller, k):
         for _ in range(50):  # wait up to 0.5 s for the answer (a hop is re-planned first)

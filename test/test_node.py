@@ -9,6 +9,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 from lockstep import DT_NS, Lockstep, RATE_HZ, TIMEOUT_S
+from nodeproc import wait_for_lookahead
 import numpy as np
 import pytest
 import rclpy
@@ -344,10 +345,7 @@ def test_in_wall_clock_mode_the_lookahead_process_computes_most_ticks(context):
         Parameter('control_rate_hz', value=200)])
     process = node._lookahead
     try:
-        deadline = time.monotonic() + TIMEOUT_S
-        while process.state == 'starting' and time.monotonic() < deadline:
-            time.sleep(0.05)  # the child imports numpy and pinocchio and loads the robot
-        assert process.state == 'running'
+        wait_for_lookahead(process, TIMEOUT_S)
         ticks0 = node.ticks
         _hop_in_wall_clock(node, 2)
         hop_ticks = node.ticks - ticks0
@@ -395,9 +393,7 @@ def test_a_stalled_lookahead_process_is_reported_and_the_ticks_go_on_until_it_an
         Parameter('control_rate_hz', value=200)])
     process = node._lookahead
     try:
-        deadline = time.monotonic() + TIMEOUT_S
-        while process.state == 'starting' and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_for_lookahead(process, TIMEOUT_S)
         os.kill(process.pid, signal.SIGSTOP)  # alive, but it answers nothing
         try:
             ticks0, hits0 = node.ticks, node.controller.lookahead_hits
