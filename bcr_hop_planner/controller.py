@@ -388,8 +388,7 @@ class HopController:
             if not isinstance(goal, HopGoal):
                 self._push_rejections.append(self.reject(
                     t, 'invalid', f'goal must be a HopGoal, got {type(goal).__name__}'))
-            elif self.queue_length + self._pending_goals + len(accepted) >= \
-                    self.settings.goal_queue_size:
+            elif len(accepted) >= self.free_goal_slots:
                 self._push_rejections.append(self._queue_full(t, goal))
             else:
                 accepted.append(goal)
@@ -468,6 +467,15 @@ class HopController:
         """True while a hop is in flight or goals are queued."""
         return (self._plan is not None or bool(self._queue) or self._next is not None
                 or self._pending_goals > 0)
+
+    @property
+    def free_goal_slots(self) -> int:
+        """Goals that can still be pushed before the queue is full.
+
+        Queued, launched and not yet taken in goals count against ``goal_queue_size``; <= 0:
+        the next one is rejected (``queue_full``).
+        """
+        return self.settings.goal_queue_size - self.queue_length - self._pending_goals
 
     @property
     def pending_goals(self) -> int:

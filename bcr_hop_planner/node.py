@@ -376,11 +376,6 @@ class HopPlannerNode(Node):
                 taken += 1
         return taken
 
-    def _queue_is_full(self) -> bool:
-        controller = self.controller
-        return (controller.queue_length + controller.pending_goals
-                >= controller.settings.goal_queue_size)
-
     def _reject_queue_full(self, topic: str, count: int) -> None:
         """Count goals refused because the queue is full without converting them (floods)."""
         with self._lock:
@@ -398,7 +393,7 @@ class HopPlannerNode(Node):
 
     def hop_goal_callback(self, msg: PoseStamped) -> None:
         """Queue one goal."""
-        if self._queue_is_full():
+        if self.controller.free_goal_slots <= 0:
             self._reject_queue_full('hop_goal', 1)
             self.received_counts['hop_goal'] += 1
             return
@@ -413,7 +408,7 @@ class HopPlannerNode(Node):
 
     def hop_goals_callback(self, msg: PoseArray) -> None:
         """Queue a sequence of goals (all or nothing if one pose is malformed)."""
-        if self._queue_is_full() and msg.poses:
+        if self.controller.free_goal_slots <= 0 and msg.poses:
             self._reject_queue_full('hop_goals', len(msg.poses))
             self.received_counts['hop_goals'] += 1
             return
