@@ -103,7 +103,9 @@ class HopPlannerNode(Node):
         # not in the tick that launches the first hop; real-time below the control thread (a
         # starved worker makes the tick that starts the hop wait for its plan), and gated, so
         # it never runs during a tick
-        worker.start(config.realtime_priority - 2 if not self.use_sim_time else 0)
+        refused = worker.start(config.realtime_priority - 2 if not self.use_sim_time else 0)
+        if refused:
+            self.get_logger().warning(refused)
         controller = HopController(robot, config.params, config.feet, config.settings,
                                    config.start, ik_weights=config.ik_weights,
                                    plan_runner=self._run_plan)

@@ -466,3 +466,20 @@ def test_the_gated_plan_worker_never_parks_holding_a_future_lock():
         worker.release()
         looping.result(timeout=TIMEOUT_S)
         worker.close()
+
+
+def test_the_plan_worker_reports_a_refused_real_time_priority():
+    """A priority the OS refuses (200 is out of range everywhere) comes back as a reason, which
+    the node logs as a warning; the worker runs on without it."""
+    from bcr_hop_planner.node import PlanWorker
+    worker = PlanWorker(gated=True)
+    try:
+        assert 'plan worker: SCHED_FIFO 200 refused' in worker.start(200)
+        assert worker.submit(lambda: 'planned').result(timeout=TIMEOUT_S) == 'planned'
+    finally:
+        worker.close()
+    worker = PlanWorker(gated=True)
+    try:
+        assert worker.start(0) == ''
+    finally:
+        worker.close()
