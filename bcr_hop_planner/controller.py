@@ -365,7 +365,6 @@ class HopController:
         self._plan_runner = _Done if plan_runner is None else plan_runner
         self._next: Optional[_NextHop] = None
         self._lookahead: deque[_Tracked] = deque()
-        self._lookahead_tools: Optional[tuple] = None
         self.lookahead_hits = 0
         self._serial = 0  # last serial given to a plan or a robot model
         self._plan_serial = 0
@@ -605,23 +604,6 @@ class HopController:
                                 dt=self.settings.dt, limited=self._limiter is not None,
                                 q_ik=q_ik, q=q_pub)
 
-    def lookahead_job(self, times: Sequence[float]) -> Optional[Callable[..., list]]:
-        """:meth:`lookahead_request` as a job ``job(should_stop=None) -> entries`` for a thread.
-
-        The job uses an IK solver and a limiter of its own (one thread at a time may run the
-        jobs of a controller).
-        """
-        request = self.lookahead_request(times)
-        if request is None:
-            return None
-        robot, weights, tools = self.robot, self._ik_weights, self._worker_tools
-
-        def job(should_stop: Optional[Callable[[], bool]] = None) -> list:
-            solver, limiter = tools(robot, weights, request.limited)
-            return compute_lookahead(request, robot, solver, limiter, should_stop)
-
-        return job
-
     def add_lookahead(self, entries: Sequence[Any]) -> int:
         """Keep the entries (of :func:`compute_lookahead`) that continue the chain; how many.
 
@@ -717,15 +699,6 @@ class HopController:
             return ahead.popleft()
         ahead.clear()
         return None
-
-    def _worker_tools(self, robot: Any, weights: Any, limited: bool) -> tuple:
-        """The lookahead's own IK solver and limiter (only the lookahead thread calls this)."""
-        tools = self._lookahead_tools
-        if tools is None or tools[0] is not robot or tools[1] is not weights:
-            tools = (robot, weights, self._ik_module.WeightedIk(robot, weights),
-                     _limiter(robot))
-            self._lookahead_tools = tools
-        return tools[2], (tools[3] if limited else None)
 
     # ------------------------------------------------------------------ internals
     def _push(self, kind: str, payload: Any, stamp_s: Optional[float]) -> None:

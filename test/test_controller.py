@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from bcr_hop_planner.config import ComState, HopGoal, HopParams, standing_start
-from bcr_hop_planner.controller import (ControllerSettings, HopController, plan_polylines,
-                                        zmp_margin)
+from bcr_hop_planner.controller import (compute_lookahead, ControllerSettings, HopController,
+                                        plan_polylines, zmp_margin)
 from bcr_hop_planner.exceptions import ConfigError, IkError
-from bcr_hop_planner.ik import IkWeights
+from bcr_hop_planner.ik import IkWeights, WeightedIk
 from bcr_hop_planner.robot_model import default_robot
+from bcr_hop_planner.safety import OutputLimiter
 
 RATE_HZ = 100.0  # coarse ticks keep the suite fast; the node runs the same code at 500-1000 Hz
 DT = 1.0 / RATE_HZ
@@ -488,20 +489,26 @@ def test_the_lookahead_gives_bit_identical_outputs_through_every_event(robot, pl
     ``lookahead_scenario`` gives the same outputs bit for bit as without it."""
     rng = np.random.default_rng(7)
     pending = []
+    tools = {}  # robot model -> its own IK solver and limiter, as a worker would have
 
     def feed(controller, k):
         while pending and rng.random() < 0.8:  # some results arrive ticks late
             controller.add_lookahead(pending.pop(0))
-        job = controller.lookahead_job([(k + 1 + controller.lookahead_depth + i) * DT
-                                        for i in range(int(rng.integers(0, 12)))])
-        if job is not None:
+        request = controller.lookahead_request([(k + 1 + controller.lookahead_depth + i) * DT
+                                                for i in range(int(rng.integers(0, 12)))])
+        if request is not None:
             budget = [int(rng.integers(1, 15))]  # should_stop after this many ticks
 
             def should_stop(budget=budget):
                 budget[0] -= 1
                 return budget[0] <= 0
 
-            pending.append(job(should_stop))
+            model = controller.robot
+            if model not in tools:
+                tools[model] = (WeightedIk(model, controller._ik_weights), OutputLimiter(model))
+            solver, limiter = tools[model]
+            pending.append(compute_lookahead(request, model, solver,
+                                             limiter if request.limited else None, should_stop))
 
     plain = lookahead_scenario(make(robot, plan_ahead_s=plan_ahead_s))
     ahead_controller = make(robot, plan_ahead_s=plan_ahead_s)
