@@ -671,6 +671,7 @@ def test_ten_thousand_goals_in_one_second_are_bounded_counted_and_all_accounted_
         _, values, _ = goal_flood(probe, process)
         probe.spin_until(lambda: accounted_goals(probe.diagnostics[-1]) >= FLOOD_GOALS,
                          'every goal accounted for', process, timeout_s=90.0)
+        probe.spin_for(1.0)  # the outputs after the intake too (it takes ~1 s since b77f4ce)
         values = probe.diagnostics[-1]
         print(f'goal flood: {values}')
         assert accounted_goals(values) == FLOOD_GOALS, values
