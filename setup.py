@@ -68,8 +68,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'planner_node = bcr_hop_planner.node:main',
-            'bcr-hop = bcr_hop_planner.cli:main',
+            'planner_node = bcr_hop_planner.ros.node:main',
+            'bcr-hop = bcr_hop_planner.cli.main:main',
         ],
     },
 )

@@ -2,7 +2,7 @@
 
 Implements T. Sugihara and Y. Nakamura, "Enhancement of Boundary Condition Relaxation Method
 for 3D Hopping Motion Planning of Biped Robots". The core (planner, robot model, IK) is pure
-numpy/pinocchio and never imports ROS; :mod:`bcr_hop_planner.node` is the rclpy adapter.
+numpy/pinocchio and never imports ROS; :mod:`bcr_hop_planner.ros.node` is the rclpy adapter.
 """
 
 from bcr_hop_planner.exceptions import (

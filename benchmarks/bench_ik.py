@@ -37,10 +37,10 @@ import warnings
 import numpy as np
 import pinocchio as pin
 
-from bcr_hop_planner.config import FootGeometry, HopGoal, HopParams, standing_start
-from bcr_hop_planner.ik import IkWeights, WeightedIk
-from bcr_hop_planner.planner import plan_hop, standing_sample
-from bcr_hop_planner.robot_model import default_robot, load_robot
+from bcr_hop_planner.planning.config import FootGeometry, HopGoal, HopParams, standing_start
+from bcr_hop_planner.robot.ik import IkWeights, standing_configuration, WeightedIk
+from bcr_hop_planner.planning.planner import plan_hop, standing_sample
+from bcr_hop_planner.robot.model import default_robot, load_robot
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'test'))
 from fixtures import TALOS_CONFIG, talos_urdf_path  # noqa: E402 (the tests' named robots)
@@ -192,7 +192,7 @@ def main() -> int:
     for name, robot, (start, samples) in robots:
         if name not in args.robots.split(','):
             continue
-        q0 = robot.standing_configuration(start)
+        q0 = standing_configuration(robot, start)
         rows = [
             ('ours (COM+feet+posture)', run_ours(robot, q0, samples, args.repeats, False)),
             ('ours (full Sec. III)', run_ours(robot, q0, samples, args.repeats, True)),

@@ -57,7 +57,7 @@ def run_rate(rate: int, seconds: float, warmup: float, domain: int,
     from sensor_msgs.msg import JointState
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from bcr_hop_planner import ros_messages
+    from bcr_hop_planner.ros import messages as ros_messages
 
     log = tempfile.NamedTemporaryFile(prefix=f'bench_node_{rate}_', suffix='.csv',
                                       delete=False)

@@ -14,8 +14,10 @@ import time
 
 import numpy as np
 
-from bcr_hop_planner.config import ComState, HopGoal, HopParams, StartState, standing_start
-from bcr_hop_planner.planner import plan_hop
+from bcr_hop_planner.planning.config import (
+    ComState, HopGoal, HopParams, StartState, standing_start,
+)
+from bcr_hop_planner.planning.planner import plan_hop
 
 
 def _time_calls(fn, n: int) -> np.ndarray:

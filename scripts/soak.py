@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     from geometry_msgs.msg import PointStamped, PoseArray
     from nav_msgs.msg import Odometry
 
-    from bcr_hop_planner import ros_messages as rm
+    from bcr_hop_planner.ros import messages as rm
 
     node_bin = os.path.join(os.path.dirname(sys.executable), 'planner_node')
     command = [node_bin, '--ros-args', '--params-file', PARAMS_FILE,

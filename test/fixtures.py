@@ -8,8 +8,10 @@ import math
 
 import numpy as np
 
-from bcr_hop_planner.config import ComState, FootGeometry, HopGoal, StartState, standing_start
-from bcr_hop_planner.robot_model import RobotConfig
+from bcr_hop_planner.planning.config import (
+    ComState, FootGeometry, HopGoal, StartState, standing_start,
+)
+from bcr_hop_planner.robot.model import RobotConfig
 
 FEET = FootGeometry()
 

@@ -22,8 +22,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from bcr_hop_planner import ros_messages as rm
-from bcr_hop_planner.node import HopPlannerNode
+from bcr_hop_planner.ros import messages as rm
+from bcr_hop_planner.ros.node import HopPlannerNode
 
 RATE_HZ = 100
 DT_NS = 1_000_000_000 // RATE_HZ

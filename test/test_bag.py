@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from bcr_hop_planner.bag import (
+from bcr_hop_planner.bags.bag import (
     Bag,
     BAG_VERSION,
     BagMessage,
@@ -220,7 +220,7 @@ def test_a_missing_message_or_a_changed_string_is_an_infinite_deviation(tmp_path
 
 
 def test_nan_equals_nan_but_not_a_number(tmp_path):
-    from bcr_hop_planner.bag import message_deviation
+    from bcr_hop_planner.bags.bag import message_deviation
     T = _store().types
     header = T['std_msgs/msg/Header'](T['builtin_interfaces/msg/Time'](1, 0), 'world')
 
@@ -282,8 +282,8 @@ def test_bag_and_plots_import_no_ros():
                 if top == 'rclpy' or top.endswith('_msgs'):
                     raise ImportError(name)
         sys.meta_path.insert(0, Blocker())
-        import bcr_hop_planner.bag, bcr_hop_planner.plots
-        bag = bcr_hop_planner.bag.read_bag(sys.argv[1])
+        import bcr_hop_planner.bags.bag, bcr_hop_planner.bags.plots
+        bag = bcr_hop_planner.bags.bag.read_bag(sys.argv[1])
         print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy')))
     """)
     out = subprocess.run([sys.executable, '-c', script, str(GOLDEN)], capture_output=True,

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from bcr_hop_planner.cli import main
-from bcr_hop_planner.commands.plan import plan_example_report
+from bcr_hop_planner.cli.main import main
+from bcr_hop_planner.cli.plan import plan_example_report
 
 REQUIRED = ('xZ0', 'xZT', 'xT', 'vT', 'x1', 'v1', 'end_error_plan', 'end_error_rkg',
             'end_error_corrected', 'min_fz_margin', 'min_zmp_margin')

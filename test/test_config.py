@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from bcr_hop_planner.config import ComState, FootPose, HopGoal, HopParams, StartState
-from bcr_hop_planner.config import standing_start
+from bcr_hop_planner.planning.config import ComState, FootPose, HopGoal, HopParams, StartState
+from bcr_hop_planner.planning.config import standing_start
 from bcr_hop_planner.exceptions import BcrError, ConfigError
 
 

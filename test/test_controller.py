@@ -9,13 +9,14 @@ from nodeproc import wait_for_lookahead
 import numpy as np
 import pytest
 
-from bcr_hop_planner.config import ComState, HopGoal, HopParams, standing_start
-from bcr_hop_planner.controller import (compute_lookahead, ControllerSettings, HopController,
-                                        plan_polylines, zmp_margin)
+from bcr_hop_planner.planning.config import ComState, HopGoal, HopParams, standing_start
+from bcr_hop_planner.control.controller import (
+    compute_lookahead, ControllerSettings, HopController, plan_polylines, zmp_margin,
+)
 from bcr_hop_planner.exceptions import ConfigError, IkError
-from bcr_hop_planner.ik import IkWeights, WeightedIk
-from bcr_hop_planner.robot_model import default_robot
-from bcr_hop_planner.safety import OutputLimiter
+from bcr_hop_planner.robot.ik import IkWeights, WeightedIk
+from bcr_hop_planner.robot.model import default_robot
+from bcr_hop_planner.robot.safety import OutputLimiter
 
 RATE_HZ = 100.0  # coarse ticks keep the suite fast; the node runs the same code at 500-1000 Hz
 DT = 1.0 / RATE_HZ
@@ -282,7 +283,7 @@ def test_settings_are_validated():
 
 
 def test_the_optional_output_limiter_keeps_every_joint_within_its_urdf_limits(robot):
-    from bcr_hop_planner.safety import check_joint_states
+    from bcr_hop_planner.robot.safety import check_joint_states
     dt = 0.002
     # the IK without its own velocity bound, so that the limiter has work to do
     controller = HopController(robot, settings=ControllerSettings(1 / dt, limit_output=True),
@@ -425,7 +426,7 @@ def test_a_threaded_plan_runner_gives_bit_identical_outputs(robot):
 
 
 def test_the_limiter_filters_the_published_command_and_never_becomes_the_iks_start(robot):
-    from bcr_hop_planner.safety import check_joint_states
+    from bcr_hop_planner.robot.safety import check_joint_states
     dt = 0.002
     runs = []
     for limit_output in (False, True):
@@ -520,7 +521,7 @@ def test_the_lookahead_gives_bit_identical_outputs_through_every_event(robot, pl
 def test_the_lookahead_process_gives_bit_identical_outputs(robot):
     """The same in the child process the node uses (robot rebuilt from its URDF text, hops
     re-planned from their inputs): bit-identical outputs, most ticks served from it."""
-    from bcr_hop_planner.lookahead import LookaheadProcess
+    from bcr_hop_planner.control.lookahead import LookaheadProcess
     process = LookaheadProcess(make(robot)._ik_weights)
     wait_for_lookahead(process)
 

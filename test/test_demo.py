@@ -14,9 +14,9 @@ import time
 import pytest
 from rosbags.highlevel import AnyReader
 
-from bcr_hop_planner.bag import PLANNER_TOPICS, read_bag
-from bcr_hop_planner.cli import main as cli_main
-from bcr_hop_planner.demo import DemoSettings, HopTarget, parse_sequence, run_demo
+from bcr_hop_planner.bags.bag import PLANNER_TOPICS, read_bag
+from bcr_hop_planner.cli.main import main as cli_main
+from bcr_hop_planner.ros.demo import DemoSettings, HopTarget, parse_sequence, run_demo
 from bcr_hop_planner.exceptions import BagError
 
 pytestmark = pytest.mark.ros
@@ -112,7 +112,7 @@ def test_plot_command_writes_the_plots_of_a_bag(tmp_path, capsys):
 def test_ctrl_c_or_sigterm_stops_the_demo_and_its_node(tmp_path, signum):
     env = dict(os.environ)
     process = subprocess.Popen(
-        [sys.executable, '-m', 'bcr_hop_planner.cli', 'demo', '--out', str(tmp_path / 'out'),
+        [sys.executable, '-m', 'bcr_hop_planner.cli.main', 'demo', '--out', str(tmp_path / 'out'),
          '--no-plots'], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         text=True)
     pid = None
@@ -158,8 +158,8 @@ def test_sequences_parse_and_bad_ones_are_rejected():
 def test_polygon_margin_and_hull_properties():
     import numpy as np
 
-    from bcr_hop_planner.config import FootGeometry
-    from bcr_hop_planner.plots import convex_hull, polygon_margin, sole_corners
+    from bcr_hop_planner.planning.config import FootGeometry
+    from bcr_hop_planner.bags.plots import convex_hull, polygon_margin, sole_corners
     rng = np.random.default_rng(3)
     for _ in range(50):
         points = rng.normal(size=(12, 2))
@@ -180,7 +180,7 @@ def test_polygon_margin_and_hull_properties():
 
 
 def test_hops_are_named_from_their_displacement():
-    from bcr_hop_planner.plots import describe_goal, Goal
+    from bcr_hop_planner.bags.plots import describe_goal, Goal
     start = Goal(0.0, 0.0, 0.0, 0.0, 0)
     names = [describe_goal(Goal(x, y, yaw, 0.0, 0), start) for x, y, yaw in (
         (0.05, 0, 0), (-0.03, 0, 0), (0, 0.04, 0), (0.03, 0.03, 0), (0, 0, 0.3), (0, 0, 0),

@@ -7,10 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from bcr_hop_planner.config import FootGeometry, FootPose, HopGoal, standing_start
-from bcr_hop_planner.feet import blend, convex_hull, sole_corners, support_polygon, swing_pose
-from bcr_hop_planner.feet import wrap_angle
-from bcr_hop_planner.horizontal import polygon_margin
+from bcr_hop_planner.planning.config import FootGeometry, FootPose, HopGoal, standing_start
+from bcr_hop_planner.planning.feet import (
+    blend, convex_hull, sole_corners, support_polygon, swing_pose,
+)
+from bcr_hop_planner.planning.feet import wrap_angle
+from bcr_hop_planner.planning.horizontal import polygon_margin
 
 T1, T2 = 0.2, 0.3
 

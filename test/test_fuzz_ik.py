@@ -16,13 +16,15 @@ from hypothesis import given, HealthCheck, Phase, settings, strategies as st
 import numpy as np
 import pinocchio as pin
 
-from bcr_hop_planner.config import HopGoal, HopParams, standing_start
+from bcr_hop_planner.planning.config import HopGoal, HopParams, standing_start
 from bcr_hop_planner.exceptions import BcrError, IkError
-from bcr_hop_planner.ik import IkWeights, IkResult, MAX_ABS_INPUT, WeightedIk
-from bcr_hop_planner.planner import plan_hop
-from bcr_hop_planner.robot_model import default_robot
-from bcr_hop_planner.sample import PHASES, PlanSample, sole_transform
-from bcr_hop_planner.safety import OutputLimiter
+from bcr_hop_planner.robot.ik import (
+    IkResult, IkWeights, MAX_ABS_INPUT, standing_configuration, WeightedIk,
+)
+from bcr_hop_planner.planning.planner import plan_hop
+from bcr_hop_planner.robot.model import default_robot
+from bcr_hop_planner.planning.sample import PHASES, PlanSample, sole_transform
+from bcr_hop_planner.robot.safety import OutputLimiter
 
 FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=400,
                 phases=(Phase.explicit, Phase.generate),  # no shrinking: bounded runtime
@@ -32,7 +34,7 @@ IK = WeightedIk(ROBOT)
 # With the per-tick velocity bound (ik.velocity_limits)
 IK_BOUNDED = WeightedIk(ROBOT, IkWeights(velocity_limits=True))
 STAND = standing_start()
-Q_STAND = np.array(ROBOT.standing_configuration(STAND))
+Q_STAND = np.array(standing_configuration(ROBOT, STAND))
 LOWER, UPPER = ROBOT.joint_position_lower, ROBOT.joint_position_upper
 DT = 0.002
 
@@ -297,7 +299,7 @@ def test_the_output_limiter_makes_any_ik_output_safe(q_prev, sample):
 
 
 def samples_fixed() -> PlanSample:
-    from bcr_hop_planner.planner import standing_sample
+    from bcr_hop_planner.planning.planner import standing_sample
     return standing_sample(STAND)
 
 

@@ -17,12 +17,12 @@ from hypothesis import given, HealthCheck, Phase, settings, strategies as st
 import numpy as np
 import pytest
 
-from bcr_hop_planner.config import (ComState, FootGeometry, FootPose, HopGoal, HopParams,
+from bcr_hop_planner.planning.config import (ComState, FootGeometry, FootPose, HopGoal, HopParams,
                                     StartState, standing_start)
-from bcr_hop_planner.controller import zmp_margin
+from bcr_hop_planner.control.controller import zmp_margin
 from bcr_hop_planner.exceptions import BcrError, ConfigError, InfeasibleGoal
-from bcr_hop_planner.planner import HopPlan, plan_hop, plan_sequence, standing_sample
-from bcr_hop_planner.vertical import force_lower_bound
+from bcr_hop_planner.planning.planner import HopPlan, plan_hop, plan_sequence, standing_sample
+from bcr_hop_planner.planning.vertical import force_lower_bound
 
 FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=600,
                 phases=(Phase.explicit, Phase.generate),  # no shrinking: bounded runtime
@@ -364,7 +364,7 @@ def test_plans_of_rejected_inputs_name_the_condition():
 @given(st.data())
 def test_every_value_the_ros_parameter_ranges_allow_gives_a_plan_or_a_bcr_error(data):
     """What a running node can be set to (ROS ranges, then HopParams validation)."""
-    from bcr_hop_planner.ros_params import HOP_SPECS
+    from bcr_hop_planner.ros.params import HOP_SPECS
     changes = {}
     for spec in data.draw(st.lists(st.sampled_from(HOP_SPECS), max_size=5,
                                              unique_by=lambda spec: spec.name)):

@@ -7,11 +7,11 @@ import warnings
 import numpy as np
 import pytest
 
-from bcr_hop_planner.config import FootGeometry, HopGoal, standing_start
-from bcr_hop_planner.feet import support_polygon
-from bcr_hop_planner.horizontal import axis_evaluate, bcr_system, polygon_halfplanes
-from bcr_hop_planner.horizontal import polish_qp, polygon_margin, relax_closed_form
-from bcr_hop_planner.horizontal import relax_constrained
+from bcr_hop_planner.planning.config import FootGeometry, HopGoal, standing_start
+from bcr_hop_planner.planning.feet import support_polygon
+from bcr_hop_planner.planning.horizontal import axis_evaluate, bcr_system, polygon_halfplanes
+from bcr_hop_planner.planning.horizontal import polish_qp, polygon_margin, relax_closed_form
+from bcr_hop_planner.planning.horizontal import relax_constrained
 
 T1, T2, T = 0.2, 0.3, 0.5
 Q = (1.0, 2.0, 0.2, 0.1)

@@ -10,12 +10,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from bcr_hop_planner.config import FootGeometry, HopGoal, HopParams, standing_start
+from bcr_hop_planner.planning.config import FootGeometry, HopGoal, HopParams, standing_start
 from bcr_hop_planner.exceptions import IkError
-from bcr_hop_planner.ik import IkResult, IkWeights, WeightedIk
-from bcr_hop_planner.planner import plan_hop, standing_sample
-from bcr_hop_planner.robot_model import default_robot, load_robot, RobotModel
-from bcr_hop_planner.sample import PlanSample
+from bcr_hop_planner.robot.ik import IkResult, IkWeights, standing_configuration, WeightedIk
+from bcr_hop_planner.planning.planner import plan_hop, standing_sample
+from bcr_hop_planner.robot.model import default_robot, load_robot, RobotModel
+from bcr_hop_planner.planning.sample import PlanSample
 
 DT = 0.002
 
@@ -39,7 +39,7 @@ def paper_plan():
 def paper_run(robot, paper_plan):
     """Track the paper example tick by tick; keep every result."""
     ik = WeightedIk(robot)
-    q = robot.standing_configuration(paper_plan.start)
+    q = standing_configuration(robot, paper_plan.start)
     n = int(round(paper_plan.duration / DT))
     samples, results = [], []
     for k in range(n + 1):
@@ -164,7 +164,7 @@ def test_zero_step_when_already_on_target(robot, seed):
 
 def test_zero_step_with_trunk_task_on_an_upright_stance(robot):
     start = standing_start(com_height=0.27, yaw=0.4)
-    q = robot.standing_configuration(start)
+    q = standing_configuration(robot, start)
     sample = sample_from(robot, q, w_trunk=1.0, w_momentum=0.3, trunk_yaw=0.4)
     result = WeightedIk(robot).solve(q, sample, DT)
     assert result.iterations == 0
@@ -245,7 +245,7 @@ def test_sampled_weights_are_continuous_in_time(paper_plan):
 
 
 def test_ik_output_is_continuous_in_the_weights(robot, paper_plan):
-    q = robot.standing_configuration(paper_plan.start)
+    q = standing_configuration(robot, paper_plan.start)
     ik = WeightedIk(robot)
     for k in range(60):  # into the take-off phase, where both weights are inside (0, 1)
         q = ik.solve(q, paper_plan.sample(k * DT), DT).q
@@ -268,7 +268,7 @@ def test_ik_output_is_continuous_in_the_weights(robot, paper_plan):
 def test_talos_tracks_a_moving_com_with_the_same_code(talos):
     start = standing_start(FootGeometry(length=0.20, width=0.10, half_separation=0.085),
                            com_height=0.87)
-    q = talos.standing_configuration(start)
+    q = standing_configuration(talos, start)
     hold = standing_sample(start)
     ik = WeightedIk(talos)
     for k in range(150):
@@ -288,7 +288,7 @@ def test_talos_tracks_a_moving_com_with_the_same_code(talos):
 
 # ---- best effort and limits ---------------------------------------------------------------------
 def test_unreachable_target_returns_a_finite_best_effort(robot):
-    q = robot.standing_configuration(standing_start())
+    q = standing_configuration(robot, standing_start())
     sample = standing_sample(standing_start())
     far = dataclasses.replace(sample, com_position_in_world=np.array([0.0, 0.0, 1.0]))
     result = WeightedIk(robot).solve(q, far, DT)
@@ -306,7 +306,7 @@ def test_unreachable_target_returns_a_finite_best_effort(robot):
 def test_random_far_targets_never_violate_joint_limits(robot):
     rng = np.random.default_rng(5)
     ik = WeightedIk(robot)
-    q = robot.standing_configuration(standing_start())
+    q = standing_configuration(robot, standing_start())
     for _ in range(30):
         target = sample_from(robot, random_configuration(robot, rng), w_trunk=0.5)
         q = ik.solve(q, target, DT).q
@@ -317,7 +317,7 @@ def test_random_far_targets_never_violate_joint_limits(robot):
 
 
 def test_inputs_are_not_aliased_and_results_are_read_only(robot):
-    q = robot.standing_configuration(standing_start())
+    q = standing_configuration(robot, standing_start())
     q_copy = q.copy()
     sample = dataclasses.replace(standing_sample(standing_start()),
                                  com_position_in_world=np.array([0.01, 0.0, 0.265]))
@@ -333,7 +333,7 @@ def test_inputs_are_not_aliased_and_results_are_read_only(robot):
 # ---- bad inputs ---------------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def stance(robot):
-    return robot.standing_configuration(standing_start()), standing_sample(standing_start())
+    return standing_configuration(robot, standing_start()), standing_sample(standing_start())
 
 
 def test_nan_configuration_raises(robot, stance):

@@ -50,8 +50,8 @@ def check_layout(prefix: str) -> None:
 
 def check_node_starts(executable: str, prefix: str) -> None:
     """Start the node from the looked-up executable, wait for its banner and for its
-    lookahead process (``python -m bcr_hop_planner.lookahead`` from this layout), stop it with
-    SIGINT."""
+    lookahead process (``python -m bcr_hop_planner.control.lookahead`` from this layout), stop it
+    with SIGINT."""
     params = os.path.join(prefix, 'share', PACKAGE, 'config', 'planner.yaml')
     process = subprocess.Popen([executable, '--ros-args', '--params-file', params],
                                env=environment(prefix), stdout=subprocess.PIPE,

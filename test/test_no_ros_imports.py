@@ -1,4 +1,4 @@
-"""The core never imports rclpy or any *_msgs package (checked in a clean subprocess)."""
+"""Every layer below ros/ imports with rclpy and *_msgs blocked (checked in a clean subprocess)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,14 @@ import subprocess
 import sys
 import textwrap
 
-CORE = ['config', 'sample', 'exceptions', 'planner', 'vertical', 'horizontal', 'rkg', 'feet',
-        'cli', 'commands.plan']
 ROOT = Path(__file__).resolve().parents[1]
-OPTIONAL = ['robot_model', 'ik', 'wholebody', 'controller', 'bag', 'safety', 'plots']
+PURE_LAYERS = ['planning', 'robot', 'control', 'bags', 'sim']
+CORE = ['exceptions', 'cli.main', 'cli.plan'] + sorted(
+    '.'.join(path.relative_to(ROOT / 'bcr_hop_planner').with_suffix('').parts)
+    for layer in PURE_LAYERS for path in (ROOT / 'bcr_hop_planner' / layer).glob('*.py'))
+# the sim layer needs the optional `sim` extra (mujoco)
+OPTIONAL_TOP_LEVEL = {'sim': 'mujoco'}
+
 
 SCRIPT = textwrap.dedent("""
     import importlib, io, json, sys, contextlib
@@ -27,7 +31,7 @@ SCRIPT = textwrap.dedent("""
     sys.meta_path.insert(0, Blocker())
     for name in json.loads(sys.argv[1]):
         importlib.import_module('bcr_hop_planner.' + name)
-    from bcr_hop_planner.cli import main
+    from bcr_hop_planner.cli.main import main
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         code = main(['plan', '--example', 'paper', '--json'])
@@ -39,8 +43,8 @@ SCRIPT = textwrap.dedent("""
 
 
 def test_core_modules_and_the_plan_command_run_with_ros_blocked():
-    modules = CORE + [name for name in OPTIONAL
-                      if importlib.util.find_spec(f'bcr_hop_planner.{name}') is not None]
+    modules = [name for name in CORE
+               if importlib.util.find_spec(OPTIONAL_TOP_LEVEL.get(name.split('.')[0], 'numpy'))]
     result = subprocess.run([sys.executable, '-c', SCRIPT, json.dumps(modules)],
                             capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert result.returncode == 0, result.stderr

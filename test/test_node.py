@@ -21,12 +21,12 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker
 
-from bcr_hop_planner import ros_messages as rm
-from bcr_hop_planner import ros_params as rm_params
-from bcr_hop_planner.config import HopParams
+from bcr_hop_planner.ros import messages as rm
+from bcr_hop_planner.ros import params as rm_params
+from bcr_hop_planner.planning.config import HopParams
 from bcr_hop_planner.exceptions import BcrError
-from bcr_hop_planner.node import HopPlannerNode
-from bcr_hop_planner.robot_model import default_robot, default_urdf_path
+from bcr_hop_planner.ros.node import HopPlannerNode
+from bcr_hop_planner.robot.model import default_robot, default_urdf_path
 
 T0_NS = 5_000_000_000
 AHEAD_TICKS = round(rm_params.SPECS_BY_NAME['plan_ahead_s'].default * RATE_HZ)  # >= 1
@@ -252,7 +252,7 @@ def test_output_safety_is_on_by_default_and_can_be_switched_off(context):
 
 
 def test_the_gated_plan_worker_parks_while_held_and_waiting_for_it_opens_the_gate():
-    from bcr_hop_planner.node import _GatedFuture, PlanWorker
+    from bcr_hop_planner.ros.node import _GatedFuture, PlanWorker
     worker = PlanWorker(gated=True)
     steps: list[int] = []
     started = threading.Event()
@@ -444,7 +444,7 @@ def test_the_gated_plan_worker_never_parks_holding_a_future_lock():
     """Regression (a deadlock in a 1 kHz soak after 92 s): a worker job waiting on a future
     while the gate closes must not park inside Future.result() holding the future's lock, or
     the control thread's Future.done() on it blocks for ever."""
-    from bcr_hop_planner.node import PlanWorker
+    from bcr_hop_planner.ros.node import PlanWorker
     worker = PlanWorker(gated=True)
     worker.start()
     first = worker.submit(lambda: 'plan')
@@ -471,7 +471,7 @@ def test_the_gated_plan_worker_never_parks_holding_a_future_lock():
 def test_the_plan_worker_reports_a_refused_real_time_priority():
     """A priority the OS refuses (200 is out of range everywhere) comes back as a reason, which
     the node logs as a warning; the worker runs on without it."""
-    from bcr_hop_planner.node import PlanWorker
+    from bcr_hop_planner.ros.node import PlanWorker
     worker = PlanWorker(gated=True)
     try:
         assert 'plan worker: SCHED_FIFO 200 refused' in worker.start(200)

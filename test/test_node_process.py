@@ -17,10 +17,10 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
-from bcr_hop_planner import ros_messages as rm
-from bcr_hop_planner.commands.goal import parse_sequence
+from bcr_hop_planner.ros import messages as rm
+from bcr_hop_planner.cli.goal import parse_sequence
 from bcr_hop_planner.exceptions import ConfigError
-from bcr_hop_planner.robot_model import default_robot
+from bcr_hop_planner.robot.model import default_robot
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, '.venv', 'bin')

@@ -9,15 +9,15 @@ from fixtures import moving_start, paper_example, unreachable_scenarios, varied_
 import numpy as np
 import pytest
 
-from bcr_hop_planner import planner as planner_module
-from bcr_hop_planner.config import ComState, FootGeometry, HopGoal, HopParams, StartState
-from bcr_hop_planner.config import standing_start
+from bcr_hop_planner.planning import planner as planner_module
+from bcr_hop_planner.planning.config import ComState, FootGeometry, HopGoal, HopParams, StartState
+from bcr_hop_planner.planning.config import standing_start
 from bcr_hop_planner.exceptions import BcrError, ConfigError, InfeasibleGoal
-from bcr_hop_planner.horizontal import polygon_margin
-from bcr_hop_planner.planner import plan_hop, plan_sequence, standing_sample
-from bcr_hop_planner.rkg import rkg_integrate
-from bcr_hop_planner.sample import PHASES
-from bcr_hop_planner.vertical import force_lower_bound
+from bcr_hop_planner.planning.horizontal import polygon_margin
+from bcr_hop_planner.planning.planner import plan_hop, plan_sequence, standing_sample
+from bcr_hop_planner.planning.rkg import rkg_integrate
+from bcr_hop_planner.planning.sample import PHASES
+from bcr_hop_planner.planning.vertical import force_lower_bound
 
 PARAMS = HopParams()
 VARIED = varied_scenarios()
@@ -413,8 +413,8 @@ def test_a_plan_depends_only_on_its_inputs_not_on_earlier_plans():
 
 
 def test_measured_soles_a_fraction_of_a_mm_apart_in_height_plan_from_their_mean_ground():
-    from bcr_hop_planner.config import ComState, FootPose, StartState
-    from bcr_hop_planner.planner import TAKEOFF_GROUND_TOLERANCE
+    from bcr_hop_planner.planning.config import ComState, FootPose, StartState
+    from bcr_hop_planner.planning.planner import TAKEOFF_GROUND_TOLERANCE
 
     base = standing_start()
     left = FootPose(base.left_foot.position_in_world + [0.0, 0.0, 2.7e-5], 0.0)

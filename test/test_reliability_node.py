@@ -35,10 +35,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from bcr_hop_planner import ros_messages as rm
-from bcr_hop_planner.config import HopParams
-from bcr_hop_planner.robot_model import default_robot, default_urdf_path
-from bcr_hop_planner.safety import check_joint_states
+from bcr_hop_planner.ros import messages as rm
+from bcr_hop_planner.planning.config import HopParams
+from bcr_hop_planner.robot.model import default_robot, default_urdf_path
+from bcr_hop_planner.robot.safety import check_joint_states
 
 T0_NS = 7_000_000_000
 HOP_TICKS = int(HopParams().T * RATE_HZ) + 10
@@ -371,7 +371,7 @@ def test_cancel_called_again_and_again_idle_or_hopping_keeps_the_node_consistent
 # ------------------------------------------------------------------ inputs in the future
 def test_inputs_stamped_ahead_are_bounded_and_counted(run):
     """Goals stamped 5 s ahead count against the queue; pending COM estimates are bounded."""
-    from bcr_hop_planner.controller import MAX_PENDING_ESTIMATES
+    from bcr_hop_planner.control.controller import MAX_PENDING_ESTIMATES
     ahead_ns = run.now_ns + 5 * 1_000_000_000
     for _ in range(200):
         run.send(run.goal, goal_msg(0.03, stamp_ns=ahead_ns), 'hop_goal')

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bcr_hop_planner.bag import BagMessage, copy_bag, decode, read_bag
-from bcr_hop_planner.cli import main as cli_main
+from bcr_hop_planner.bags.bag import BagMessage, copy_bag, decode, read_bag
+from bcr_hop_planner.cli.main import main as cli_main
 from bcr_hop_planner.exceptions import BagError
-from bcr_hop_planner.replay import parse_overrides, replay_bag, tick_stamp_ns
+from bcr_hop_planner.ros.replay import parse_overrides, replay_bag, tick_stamp_ns
 
 pytestmark = pytest.mark.ros
 
@@ -115,7 +115,7 @@ def test_record_writes_a_standard_bag_with_the_given_parameters(tmp_path):
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / 'recorded'
     result = subprocess.run(
-        [sys.executable, '-m', 'bcr_hop_planner.cli', 'record', '--out', str(out),
+        [sys.executable, '-m', 'bcr_hop_planner.cli.main', 'record', '--out', str(out),
          '--duration', '0.5', '--discovery', '0.2', '--params-file',
          str(root / 'config' / 'planner.yaml')],
         cwd=root, capture_output=True, text=True, timeout=60)

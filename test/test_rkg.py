@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from bcr_hop_planner.rkg import gill_prefix_maps, rkg_integrate, support_phase_maps
+from bcr_hop_planner.planning.rkg import gill_prefix_maps, rkg_integrate, support_phase_maps
 
 
 def _w2(t):

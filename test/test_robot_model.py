@@ -13,9 +13,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from bcr_hop_planner.config import FootGeometry, standing_start
+from bcr_hop_planner.planning.config import FootGeometry, standing_start
 from bcr_hop_planner.exceptions import ModelError
-from bcr_hop_planner.robot_model import (
+from bcr_hop_planner.robot.ik import standing_configuration
+from bcr_hop_planner.robot.model import (
     default_robot, default_urdf_path, describe, load_robot, RobotConfig, RobotModel)
 
 LEG_JOINTS = ('hip_yaw', 'hip_roll', 'hip_pitch', 'knee', 'ankle_pitch', 'ankle_roll')
@@ -143,7 +144,7 @@ def test_generator_reproduces_the_shipped_urdf():
 @pytest.mark.parametrize('com_height', [0.26, 0.27, 0.28])
 def test_paper_heights_are_reachable_with_bent_knees(robot, com_height):
     start = standing_start(com_height=com_height)
-    q = robot.standing_configuration(start)
+    q = standing_configuration(robot, start)
     np.testing.assert_allclose(robot.com_position(q), start.com.position_in_world, atol=1e-5)
     np.testing.assert_allclose(robot.left_sole_transform(q)[:3, 3],
                                start.left_foot.position_in_world, atol=1e-5)
@@ -160,7 +161,7 @@ def test_standing_configuration_follows_footholds_anywhere(robot):
         yaw = float(rng.uniform(-np.pi, np.pi))
         start = standing_start(com_height=0.27, midpoint_in_world=tuple(mid), yaw=yaw,
                                ground_height=float(rng.uniform(-0.1, 0.1)))
-        q = robot.standing_configuration(start)
+        q = standing_configuration(robot, start)
         np.testing.assert_allclose(robot.com_position(q), start.com.position_in_world,
                                    atol=1e-5)
         left = robot.left_sole_transform(q)
@@ -170,7 +171,7 @@ def test_standing_configuration_follows_footholds_anywhere(robot):
 
 def test_out_of_reach_stance_raises_model_error(robot):
     with pytest.raises(ModelError, match='cannot stand'):
-        robot.standing_configuration(standing_start(com_height=0.45))
+        standing_configuration(robot, standing_start(com_height=0.45))
 
 
 # ---- loading ------------------------------------------------------------------------------
@@ -214,7 +215,7 @@ def test_robot_arrays_are_read_only(robot):
 def test_talos_loads_and_stands_with_only_a_config(talos):
     assert talos.mass > 80.0 and len(talos.joint_names) > 20
     start = standing_start(TALOS_FEET, com_height=0.87)
-    q = talos.standing_configuration(start)
+    q = standing_configuration(talos, start)
     np.testing.assert_allclose(talos.com_position(q), start.com.position_in_world, atol=1e-5)
     np.testing.assert_allclose(talos.right_sole_transform(q)[:3, 3],
                                start.right_foot.position_in_world, atol=1e-5)

@@ -12,7 +12,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker
 
-from bcr_hop_planner import ros_messages as rm
+from bcr_hop_planner.ros import messages as rm
 from bcr_hop_planner.exceptions import ConfigError
 
 RNG_SEED = 11

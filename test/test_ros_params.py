@@ -12,10 +12,10 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.msg import ParameterType
 import yaml
 
-from bcr_hop_planner import ros_params
-from bcr_hop_planner.config import FootGeometry, HopParams
+from bcr_hop_planner.ros import params as ros_params
+from bcr_hop_planner.planning.config import FootGeometry, HopParams
 from bcr_hop_planner.exceptions import ConfigError
-from bcr_hop_planner.ik import IkWeights
+from bcr_hop_planner.robot.ik import IkWeights
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(ROOT, 'config', 'planner.yaml')
@@ -107,7 +107,7 @@ def test_the_params_file_loads_through_ros_arguments(context):
 
 
 def test_ik_weights_from_a_params_file_reach_the_nodes_ik(context, tmp_path):
-    from bcr_hop_planner.node import HopPlannerNode
+    from bcr_hop_planner.ros.node import HopPlannerNode
     params = tmp_path / 'ik.yaml'
     params.write_text('/**:\n  ros__parameters:\n    use_sim_time: true\n    ik:\n'
                       '      trunk_attitude: 0.01\n      angular_momentum: 10.0\n'
@@ -164,4 +164,4 @@ def test_the_readme_parameter_table_is_the_generated_one():
     with open(os.path.join(ROOT, 'docs', 'readme_node.md'), encoding='utf-8') as stream:
         readme = stream.read()
     assert ros_params.parameter_table_markdown() in readme, (
-        'regenerate it: python -m bcr_hop_planner.ros_params --table')
+        'regenerate it: python -m bcr_hop_planner.ros.params --table')

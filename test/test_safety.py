@@ -8,12 +8,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from bcr_hop_planner.bag import read_bag
-from bcr_hop_planner.config import HopGoal
-from bcr_hop_planner.controller import ControllerSettings, HopController
-from bcr_hop_planner.robot_model import default_robot
-from bcr_hop_planner.config import standing_start
-from bcr_hop_planner.safety import check_joint_states, OutputLimiter, UnsafeOutputError
+from bcr_hop_planner.bags.bag import read_bag
+from bcr_hop_planner.planning.config import HopGoal
+from bcr_hop_planner.control.controller import ControllerSettings, HopController
+from bcr_hop_planner.robot.ik import standing_configuration
+from bcr_hop_planner.robot.model import default_robot
+from bcr_hop_planner.planning.config import standing_start
+from bcr_hop_planner.robot.safety import check_joint_states, OutputLimiter, UnsafeOutputError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GOLDEN_BAG = os.path.join(ROOT, 'test', 'data', 'golden', 'demo_bag')
@@ -71,7 +72,7 @@ def test_random_commands_come_out_finite_inside_the_limits_and_within_the_veloci
 
 def test_a_small_step_inside_the_limits_is_passed_through_unchanged():
     limiter = OutputLimiter(ROBOT)
-    q_prev = ROBOT.standing_configuration(standing_start())
+    q_prev = standing_configuration(ROBOT, standing_start())
     q_new = pin.integrate(ROBOT.model, q_prev, np.full(ROBOT.nv, 1e-4))
     q_safe, report = limiter.limit(q_prev, q_new, DT)
     np.testing.assert_array_equal(q_safe, q_new)
@@ -249,7 +250,7 @@ def test_the_golden_demo_bag_respects_the_velocity_limits():
 
 def test_a_robot_the_limiter_refuses_is_not_adopted_and_the_controller_goes_on():
     import re
-    from bcr_hop_planner.robot_model import default_urdf_path, load_robot
+    from bcr_hop_planner.robot.model import default_urdf_path, load_robot
     with open(default_urdf_path(), encoding='utf-8') as stream:
         text = stream.read()
     text = text.replace('<joint name="l_elbow" type="revolute">',
@@ -269,7 +270,7 @@ def test_a_new_model_with_the_same_joints_takes_over_within_the_velocity_limits(
     """An updated URDF of the same robot (thighs 1 cm longer: another standing posture) is
     adopted at idle from the published posture, not by jumping to its own standing posture:
     every published step stays within the velocity limits, and it settles standing."""
-    from bcr_hop_planner.robot_model import default_urdf_path, load_robot
+    from bcr_hop_planner.robot.model import default_urdf_path, load_robot
     with open(default_urdf_path(), encoding='utf-8') as stream:
         text = stream.read()
     longer = load_robot(urdf_xml=text.replace('<origin xyz="0 0 -0.12" rpy="0 0 0"/>',
@@ -280,7 +281,7 @@ def test_a_new_model_with_the_same_joints_takes_over_within_the_velocity_limits(
     controller.set_robot(longer)
     after = [controller.step(k * dt) for k in range(5, 400)]
     assert controller.robot is longer and all(o.mode == 'idle' for o in after)
-    standing = np.asarray(longer.joint_positions(longer.standing_configuration(
+    standing = np.asarray(longer.joint_positions(standing_configuration(longer,
         controller.reference_state)))
     jump = np.abs(standing - before[-1].joint_positions).max()
     assert jump > 0.02  # the new standing posture is far from the old one (one tick apart)

@@ -12,9 +12,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from bcr_hop_planner.config import HopGoal
+from bcr_hop_planner.planning.config import HopGoal
 from bcr_hop_planner.exceptions import ConfigError
-from bcr_hop_planner.robot_model import default_robot
+from bcr_hop_planner.robot.model import default_robot
 from bcr_hop_planner.sim.closed_loop import (ClosedLoopSim, MAX_LANDING_ERROR, MAX_TILT_DEG,
                                              PushSpec, demo_goals, format_table,
                                              run_closed_loop)
@@ -180,7 +180,7 @@ def test_the_monitor_reports_a_fall_and_non_sole_contacts(robot):
 
 
 def test_two_hops_through_the_ros_node_in_sim_time_lockstep():
-    from bcr_hop_planner.sim.ros_sim import run_ros_sim
+    from bcr_hop_planner.ros.sim_driver import run_ros_sim
     result = run_ros_sim(demo_goals()[:2], timeout=60.0)
     assert len(result.hops) == 2
     for hop in result.hops:
@@ -189,7 +189,7 @@ def test_two_hops_through_the_ros_node_in_sim_time_lockstep():
 
 
 def test_the_node_replans_from_a_pushed_state_and_lands_upright():
-    from bcr_hop_planner.sim.ros_sim import run_ros_sim
+    from bcr_hop_planner.ros.sim_driver import run_ros_sim
     goals = [demo_goals()[0], ('in place', HopGoal(np.array([0.04, 0.0])))]
     result = run_ros_sim(goals, pushes=[PushSpec(1, (0.0, 0.1, 0.0))], timeout=60.0)
     (push,) = result.pushes
@@ -203,7 +203,7 @@ def test_the_node_replans_from_a_pushed_state_and_lands_upright():
 
 
 def test_cli_sim_json_has_the_per_hop_keys():
-    from bcr_hop_planner.cli import main
+    from bcr_hop_planner.cli.main import main
     out = io.StringIO()
     with redirect_stdout(out):
         code = main(['sim', '--no-ros', '--hops', '1', '--json'])
@@ -220,12 +220,13 @@ def test_offscreen_rendering_writes_an_animated_gif(tmp_path):
     script = (
         'import numpy as np\n'
         'from PIL import Image\n'
-        'from bcr_hop_planner.config import standing_start\n'
-        'from bcr_hop_planner.robot_model import default_robot\n'
+        'from bcr_hop_planner.planning.config import standing_start\n'
+        'from bcr_hop_planner.robot.model import default_robot\n'
+        'from bcr_hop_planner.robot.ik import standing_configuration\n'
         'from bcr_hop_planner.sim.mujoco_model import SimModel\n'
         'from bcr_hop_planner.sim.render import render_frames, write_gif\n'
         'robot = default_robot(); sim = SimModel(robot)\n'
-        'q = robot.standing_configuration(standing_start())\n'
+        'q = standing_configuration(robot, standing_start())\n'
         'qpos = np.array([sim.qpos_from_pin(q)] * 3); qpos[1:, 0] += [0.02, 0.04]\n'
         'images = render_frames(sim, qpos, 64, 48)\n'
         'assert images[0].shape == (48, 64, 3) and images[0].std() > 5.0\n'

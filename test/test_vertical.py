@@ -7,10 +7,10 @@ import warnings
 import numpy as np
 import pytest
 
-from bcr_hop_planner.config import HopParams
+from bcr_hop_planner.planning.config import HopParams
 from bcr_hop_planner.exceptions import InfeasibleGoal
-from bcr_hop_planner.vertical import flight_velocities, force_lower_bound, plan_vertical
-from bcr_hop_planner.vertical import quintic_hermite, poly_eval
+from bcr_hop_planner.planning.vertical import flight_velocities, force_lower_bound, plan_vertical
+from bcr_hop_planner.planning.vertical import quintic_hermite, poly_eval
 
 
 @pytest.fixture(autouse=True)

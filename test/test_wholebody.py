@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from bcr_hop_planner.config import HopGoal, HopParams, standing_start
+from bcr_hop_planner.planning.config import HopGoal, HopParams, standing_start
 from bcr_hop_planner.exceptions import BcrError, IkError
-from bcr_hop_planner.ik import WeightedIk
-from bcr_hop_planner.planner import plan_hop, plan_sequence
-from bcr_hop_planner.robot_model import default_robot
-from bcr_hop_planner.wholebody import (
+from bcr_hop_planner.robot.ik import WeightedIk
+from bcr_hop_planner.planning.planner import plan_hop, plan_sequence
+from bcr_hop_planner.robot.model import default_robot
+from bcr_hop_planner.robot.wholebody import (
     point_in_polygon, track_plan, wholebody_summary, WholebodyTrace, write_wholebody_figure,
     zmp_of_wrench)
 

@@ -12,7 +12,7 @@ Geometry (standing, all joints at 0, sole plane at z = 0):
 
 Velocity limits of the sagittal leg joints (24 rad/s) and elbows (16 rad/s) cover the peaks the
 paper's hop needs (hip pitch 20, knee 15, ankle pitch 10, elbow 12 rad/s, measured by
-``python -m bcr_hop_planner.wholebody``); efforts are small-servo values (3-12 N m).
+``python -m bcr_hop_planner.robot.wholebody``); efforts are small-servo values (3-12 N m).
 """
 
 from __future__ import annotations

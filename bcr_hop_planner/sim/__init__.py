@@ -5,6 +5,6 @@
 - :mod:`bcr_hop_planner.sim.closed_loop`: planner -> IK -> MuJoCo, each hop replanned from the
   measured COM state, with per-hop metrics (flight time, landing error, tilt, contacts, ZMP).
 - :mod:`bcr_hop_planner.sim.render`: offscreen frames and an animated GIF.
-- :mod:`bcr_hop_planner.sim.ros_sim`: the same loop with the ROS node in the middle (the only
+- :mod:`bcr_hop_planner.ros.sim_driver`: the same loop with the ROS node in the middle (the only
   module here that imports rclpy).
 """

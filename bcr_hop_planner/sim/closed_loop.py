@@ -2,14 +2,14 @@
 
 Per hop: the start state is *measured* in the simulator (whole-body COM position and velocity
 from MuJoCo's subtree COM of the root, the two soles from their boxes), the hop is planned from
-it with :func:`bcr_hop_planner.planner.plan_hop`, and at every control tick the weighted IK
-turns the plan sample into a reference configuration that the actuators track (PD plus the
+it with :func:`bcr_hop_planner.planning.planner.plan_hop`, and at every control tick the weighted
+IK turns the plan sample into a reference configuration that the actuators track (PD plus the
 inverse-dynamics feed-forward of :mod:`bcr_hop_planner.sim.tracking`). The IK runs on its own
 reference throughout, as the ROS node does (``resync=True`` re-seeds it with the measured
 configuration at each hop start instead). Hops follow each other without stopping.
 
 :class:`HopMonitor` measures each hop from the simulator alone (contacts, forces, poses), so it
-also serves the ROS driver (:mod:`bcr_hop_planner.sim.ros_sim`), where the node plans:
+also serves the ROS driver (:mod:`bcr_hop_planner.ros.sim_driver`), where the node plans:
 
 - flight time: the longest interval without any sole contact, sampled at every physics
   step (shorter ones are counted as bounces);
@@ -33,7 +33,7 @@ from typing import Callable, Optional, Sequence
 import mujoco
 import numpy as np
 
-from bcr_hop_planner.config import (ComState, FootGeometry, FootPose, HopGoal, HopParams,
+from bcr_hop_planner.planning.config import (ComState, FootGeometry, FootPose, HopGoal, HopParams,
                                     StartState, standing_start)
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.sim.mujoco_model import SimConfig, SimModel, polygon_margin, \
@@ -56,7 +56,7 @@ def sim_ik_weights():
     landing, which asks the ground for a pitch moment of hundreds of N m; the robot then tips
     over a sole edge. These weights spread the recovery over the landing phase.
     """
-    from bcr_hop_planner.ik import IkWeights
+    from bcr_hop_planner.robot.ik import IkWeights
     return IkWeights(trunk_attitude=0.01, angular_momentum=10.0)
 
 
@@ -417,8 +417,8 @@ class ClosedLoopSim:
                 default the IK runs on its own reference throughout (as the ROS node does)
                 and only the plan starts from the measured COM state and soles.
         """
-        from bcr_hop_planner.ik import WeightedIk
-        from bcr_hop_planner.robot_model import default_robot
+        from bcr_hop_planner.robot.ik import standing_configuration, WeightedIk
+        from bcr_hop_planner.robot.model import default_robot
 
         if sim_config.gravity != params.gravity:
             raise ConfigError(
@@ -427,7 +427,7 @@ class ClosedLoopSim:
         robot = default_robot() if robot is None else robot
         sim = SimModel(robot, sim_config, feet)
         start = standing_start(feet)
-        q = robot.standing_configuration(start)
+        q = standing_configuration(robot, start)
         # Instance attributes
         self.robot = robot
         self.sim = sim
@@ -498,7 +498,7 @@ class ClosedLoopSim:
     # ---- high level ------------------------------------------------------------------------
     def hold(self, duration: float, force_in_world: Optional[np.ndarray] = None) -> None:
         """Stand still (IK on the standing sample of the measured start) for ``duration``."""
-        from bcr_hop_planner.planner import standing_sample
+        from bcr_hop_planner.planning.planner import standing_sample
 
         start = self.measured_start()
         if self.resync:
@@ -526,7 +526,7 @@ class ClosedLoopSim:
             params: Optional[HopParams] = None) -> HopMetrics:
         """Plan one hop from the measured state and execute it; return its metrics."""
         from bcr_hop_planner.exceptions import BcrError
-        from bcr_hop_planner.planner import plan_hop, standing_sample
+        from bcr_hop_planner.planning.planner import plan_hop, standing_sample
 
         params = self.params if params is None else params
         dt = self.sim.config.control_dt

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from bcr_hop_planner.config import FootGeometry, FootPose
+from bcr_hop_planner.planning.config import FootGeometry, FootPose
 from bcr_hop_planner.exceptions import ConfigError, ModelError
 
 FLOOR_NAME = 'floor'
@@ -171,7 +171,7 @@ class SimModel:
         """Compile the MuJoCo model.
 
         Args:
-            robot: A ``bcr_hop_planner.robot_model.RobotModel``.
+            robot: A ``bcr_hop_planner.robot.model.RobotModel``.
             config: Physics and actuator settings.
             feet: Sole size of the boxes added under the sole frames.
             urdf_xml: URDF text of ``robot``; default: the file ``default_urdf_path()``.
@@ -183,7 +183,7 @@ class SimModel:
         if not isinstance(config, SimConfig):
             raise ConfigError(f'config must be a SimConfig, got {type(config).__name__}')
         if urdf_xml is None:
-            from bcr_hop_planner.robot_model import default_urdf_path
+            from bcr_hop_planner.robot.model import default_urdf_path
             with open(default_urdf_path(), encoding='utf-8') as stream:
                 urdf_xml = stream.read()
         pin_model = robot.model

@@ -1,0 +1,87 @@
+"""The ``bcr-hop`` command line: one entry point, one module per subcommand.
+
+Each subcommand lives in :mod:`bcr_hop_planner.cli` as a module with ``HELP`` (one line),
+``add_arguments(parser)`` and ``run(args) -> int``; it is imported only when it runs, so
+``bcr-hop plan`` never imports rclpy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Optional, Sequence
+
+from bcr_hop_planner.exceptions import BcrError
+
+# name -> module in bcr_hop_planner.cli
+SUBCOMMANDS = {
+    'plan': 'plan',
+    'goal': 'goal',
+    'demo': 'demo',
+    'record': 'record',
+    'replay': 'replay',
+    'plot': 'plot',
+    'sim': 'sim',
+}
+
+
+def _load(name: str):
+    return importlib.import_module(f'bcr_hop_planner.cli.{SUBCOMMANDS[name]}')
+
+
+def strip_ros_args(argv: Sequence[str]) -> list[str]:
+    """Drop every ``--ros-args ... [--]`` span, as ``rclpy.utilities.remove_ros_args`` does.
+
+    Pure, so that ``bcr-hop plan`` started by ``ros2 run`` still never imports rclpy.
+    """
+    out: list[str] = []
+    inside = False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+        elif inside and arg == '--':
+            inside = False
+        elif not inside:
+            out.append(arg)
+    return out
+
+
+def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
+    """Build the parser; only the chosen subcommand's module is imported."""
+    parser = argparse.ArgumentParser(
+        prog='bcr-hop', description='Enhanced-BCR hopping planner for bipeds (ROS 2 Jazzy).')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    chosen = next((arg for arg in argv if not arg.startswith('-')), None)
+    for name in SUBCOMMANDS:
+        if name == chosen:
+            module = _load(name)
+            p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+            module.add_arguments(p)
+            p.set_defaults(_run=module.run)
+        else:
+            sub.add_parser(name, add_help=False)
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run ``bcr-hop``; return the process exit code."""
+    if argv is None:
+        argv = sys.argv[1:]
+        argv = strip_ros_args(argv)  # started by ros2 run: drop the ROS arguments
+    argv = list(argv)
+    parser = build_parser(argv)
+    args = parser.parse_args(argv)
+    if not hasattr(args, '_run'):
+        parser.error(f'subcommand {args.command!r} is not available')
+    try:
+        return int(args._run(args) or 0)
+    except BcrError as exn:
+        print(f'bcr-hop {args.command}: error: {exn}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

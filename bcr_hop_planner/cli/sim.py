@@ -1,0 +1,175 @@
+"""``bcr-hop sim``: the shipped robot hops in MuJoCo, every hop planned from the measured state.
+
+By default the ROS planner node runs in this process (its own executor thread, sim-time
+lockstep on ``/clock``): the simulator publishes ``/clock`` and its COM estimate on
+``com_state``, sends the goals on ``hop_goal`` and tracks the node's ``joint_states``. With
+``--no-ros`` the same physics runs with the planner and the IK called directly.
+
+Prints the per-hop table (or, with ``--json``, an object with a ``hops`` list in SI units) and
+exits 0 when every hop met the acceptance criteria of issue 7, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+HELP = 'hop the shipped robot in MuJoCo (closed loop; ROS node in the middle unless --no-ros)'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the command-line options."""
+    parser.add_argument('--json', action='store_true', help='print the result as JSON')
+    parser.add_argument('--sequence', choices=('demo', 'sim'), default='demo',
+                        help="'demo': the six hops of bcr-hop demo (default); 'sim': seven "
+                             'hops of --step length (forward, backward, lateral, diagonal, '
+                             'turn, turn back, in place)')
+    parser.add_argument('--hops', type=int, default=0,
+                        help='number of hops to run; more than the sequence repeats it from '
+                             'where it ended (default: the sequence once)')
+    parser.add_argument('--step', type=float, default=None,
+                        help='hop length of --sequence sim [m] (default 0.04)')
+    parser.add_argument('--push', action='store_true',
+                        help='push the trunk (0.1 m/s sideways) before the last hop')
+    parser.add_argument('--render', metavar='PATH', default=None,
+                        help='write an animated GIF (MUJOCO_GL=egl offscreen) to PATH')
+    parser.add_argument('--no-ros', action='store_true',
+                        help='call the planner and the IK directly instead of the ROS node')
+    parser.add_argument('--timeout', type=float, default=120.0,
+                        help='ROS mode: wall-clock budget for the whole run [s]')
+    parser.add_argument('--ik-weights', choices=('sim', 'default'), default='sim',
+                        help="IK weights: 'sim' (slow trunk recovery, the default here) or "
+                             "the IK's own defaults")
+    parser.add_argument('--clock-step', type=int, default=5,
+                        help='ROS mode: control ticks per /clock step (1: per-tick lockstep)')
+
+
+DEMO_NAMES = ('forward', 'backward', 'lateral', 'diagonal', 'turn', 'in place')
+
+
+def _pattern(args):
+    """The hop pattern: the demo's own sequence, or the 7-hop one of this command."""
+    from bcr_hop_planner.planning.config import HopGoal
+    from bcr_hop_planner.exceptions import ConfigError
+    from bcr_hop_planner.sim.closed_loop import DEMO_STEP, demo_goals
+
+    if args.sequence == 'demo':
+        if args.step is not None:
+            raise ConfigError('--step applies to --sequence sim only')
+        from bcr_hop_planner.ros.demo import DEFAULT_SEQUENCE
+        names = DEMO_NAMES if len(DEFAULT_SEQUENCE) == len(DEMO_NAMES) else \
+            tuple(f'hop {i}' for i in range(len(DEFAULT_SEQUENCE)))
+        return [(name, HopGoal(np.array([target.x, target.y]), yaw=target.yaw))
+                for name, target in zip(names, DEFAULT_SEQUENCE)]
+    step = DEMO_STEP if args.step is None else args.step
+    if not math.isfinite(step) or abs(step) > 0.1:
+        raise ConfigError(f'--step must be a length in [-0.1, 0.1] m, got {step=}')
+    return demo_goals(step)
+
+
+def _goals(args):
+    from bcr_hop_planner.planning.config import HopGoal
+    from bcr_hop_planner.exceptions import ConfigError
+
+    if args.hops < 0:
+        raise ConfigError(f'--hops must be >= 0, got {args.hops=}')
+    pattern = _pattern(args)
+    goals = list(pattern)
+    while len(goals) < args.hops:  # longer runs: repeat the pattern from where it ended
+        offset = goals[-1][1].landing_midpoint_in_world
+        goals += [(name, HopGoal(goal.landing_midpoint_in_world + offset, yaw=goal.yaw))
+                  for name, goal in pattern]
+    return goals[:args.hops] if args.hops else goals
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the simulation; print the table or JSON; 0 if every hop passed."""
+    if args.render:
+        os.environ.setdefault('MUJOCO_GL', 'egl')
+    from bcr_hop_planner.sim.closed_loop import PushSpec, format_table
+
+    goals = _goals(args)
+    pushes = [PushSpec(len(goals) - 1, (0.0, 0.1, 0.0))] if args.push else []
+    frame_rate = 100.0 if args.render else 0.0
+    wall_start = time.perf_counter()   # wall time only to report the real-time factor
+    if args.no_ros:
+        from bcr_hop_planner.sim.closed_loop import run_closed_loop
+        from bcr_hop_planner.robot.ik import IkWeights
+        weights = IkWeights() if args.ik_weights == 'default' else None
+        result = run_closed_loop(goals, pushes=pushes, frame_rate_hz=frame_rate,
+                                 ik_weights=weights)
+        mode = 'in-process planner + IK (--no-ros)'
+    else:
+        from bcr_hop_planner.ros.sim_driver import run_ros_sim
+        result = run_ros_sim(goals, pushes=pushes, frame_rate_hz=frame_rate,
+                             timeout=args.timeout, clock_step_ticks=args.clock_step,
+                             node_ik_weights='node' if args.ik_weights == 'default' else 'sim')
+        mode = 'ROS planner node (sim-time lockstep on /clock)'
+    wall = time.perf_counter() - wall_start
+    out = result.as_dict()
+    out['mode'] = 'no-ros' if args.no_ros else 'ros'
+    out['wall_time'] = wall
+    out['real_time_factor'] = result.sim_time / wall if wall > 0.0 else math.nan
+    if args.render:
+        out['render'] = _render(result, args.render)
+    if args.json:
+        print(json.dumps(_finite_or_null(out), indent=1, allow_nan=False))
+    else:
+        print(f'bcr-hop sim: {mode}; {len(result.hops)} hops, {result.sim_time:.2f} s simulated '
+              f'in {wall:.2f} s wall ({out["real_time_factor"]:.1f}x real time)')
+        if result.timing:
+            print(f'lockstep loop: {result.timing["lockstep_real_time_factor"]:.2f}x real time '
+                  f'({result.timing["clock_step_ticks"]} ticks per /clock step, '
+                  f'{result.timing["node_ticks"]} node ticks)')
+        print(format_table(result.hops))
+        for push in result.pushes:
+            after = push['com_velocity_after']
+            print(f'push before hop {push["hop_index"]}: '
+                  f'dv={push["velocity_change_in_world"]} m/s -> measured COM velocity '
+                  f'({after[0]:+.3f}, {after[1]:+.3f}, {after[2]:+.3f}) m/s')
+        if args.render:
+            print(f'render: {out["render"]}')
+        print('PASS: every hop met the criteria' if result.passed else 'FAIL:')
+        for reason in result.failures:
+            print(f'  {reason}')
+    sys.stdout.flush()
+    return 0 if result.passed else 1
+
+
+GIF_MAX_BYTES = 1_500_000
+
+
+def _render(result, path: str) -> dict:
+    """Write the GIF (4x slow motion); fewer colours, then fewer frames, until it is small."""
+    from bcr_hop_planner.robot.model import default_robot
+    from bcr_hop_planner.sim.mujoco_model import SimModel
+    from bcr_hop_planner.sim.render import render_frames, write_gif
+
+    sim = SimModel(default_robot())
+    images = render_frames(sim, result.frames_qpos, width=240, height=180)
+    snapshot_hz = result.frame_rate_hz
+    for colors, stride in ((64, 1), (40, 1), (64, 2), (40, 2), (32, 3)):
+        size = write_gif(images[::stride], path, fps=25.0 / stride, colors=colors)
+        if size <= GIF_MAX_BYTES:
+            break
+    return {'path': path, 'frames': len(images[::stride]), 'bytes': size, 'colors': colors,
+            'slow_motion': snapshot_hz / 25.0}
+
+
+def _finite_or_null(value):
+    """Strict JSON: NaN and inf become null, arrays and tuples lists."""
+    if isinstance(value, dict):
+        return {key: _finite_or_null(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_null(item) for item in value]
+    if hasattr(value, 'tolist'):
+        return _finite_or_null(value.tolist())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

@@ -1,0 +1,1 @@
+"""Control: the hop controller, one tick = ``step(t)`` (pure; no ROS)."""

@@ -1,0 +1,1 @@
+"""Planning: the enhanced-BCR hop planner (pure numpy + osqp; no ROS, no pinocchio)."""

@@ -1,0 +1,1 @@
+"""Robot: model loading, weighted IK, limits and whole-body checks (pure pinocchio; no ROS)."""

@@ -1,0 +1,1 @@
+"""ROS: the only layer that imports rclpy and the message packages."""
