@@ -11,8 +11,9 @@ import pytest
 
 from bcr_hop_planner.planning.config import ComState, HopGoal, HopParams, standing_start
 from bcr_hop_planner.control.controller import (
-    compute_lookahead, ControllerSettings, HopController, plan_polylines, zmp_margin,
+    compute_lookahead, ControllerSettings, HopController, zmp_margin,
 )
+from bcr_hop_planner.planning.polylines import plan_polylines
 from bcr_hop_planner.exceptions import ConfigError, IkError
 from bcr_hop_planner.robot.ik import IkWeights, WeightedIk
 from bcr_hop_planner.robot.model import default_robot

@@ -54,8 +54,8 @@ from visualization_msgs.msg import MarkerArray
 
 from bcr_hop_planner.ros import messages as ros_messages
 from bcr_hop_planner.ros import params as ros_params
-from bcr_hop_planner.control.controller import (HopController, plan_polylines, PolylineSampler,
-                                        TickOutput)
+from bcr_hop_planner.control.controller import HopController, TickOutput
+from bcr_hop_planner.planning.polylines import plan_polylines, PolylineSampler
 from bcr_hop_planner.exceptions import BcrError
 
 NS_PER_S = 1_000_000_000
