@@ -14,20 +14,22 @@ from typing import Optional, Sequence
 
 from bcr_hop_planner.exceptions import BcrError
 
-# name -> module in bcr_hop_planner.cli
+# name -> (module in bcr_hop_planner.cli, one-line summary for `bcr-hop --help`). The summary is
+# kept here so that listing the commands imports none of them (test/test_cli_help.py checks
+# that every command module is listed and that the listing imports none).
 SUBCOMMANDS = {
-    'plan': 'plan',
-    'goal': 'goal',
-    'demo': 'demo',
-    'record': 'record',
-    'replay': 'replay',
-    'plot': 'plot',
-    'sim': 'sim',
+    'plan': ('plan', 'plan one hop (the paper example or a goal) and print the table'),
+    'goal': ('goal', 'send hop goals (one, or a sequence) to a running planner_node'),
+    'demo': ('demo', 'run planner_node in sim-time lockstep on a hop sequence'),
+    'record': ('record', "record the planner node's input and output topics"),
+    'replay': ('replay', 'replay a recorded bag into a fresh in-process planner node'),
+    'plot': ('plot', 'write PNG plots'),
+    'sim': ('sim', 'hop the shipped robot in MuJoCo'),
 }
 
 
 def _load(name: str):
-    return importlib.import_module(f'bcr_hop_planner.cli.{SUBCOMMANDS[name]}')
+    return importlib.import_module(f'bcr_hop_planner.cli.{SUBCOMMANDS[name][0]}')
 
 
 def strip_ros_args(argv: Sequence[str]) -> list[str]:
@@ -50,17 +52,19 @@ def strip_ros_args(argv: Sequence[str]) -> list[str]:
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     """Build the parser; only the chosen subcommand's module is imported."""
     parser = argparse.ArgumentParser(
-        prog='bcr-hop', description='Enhanced-BCR hopping planner for bipeds (ROS 2 Jazzy).')
-    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+        prog='bcr-hop', description='Enhanced-BCR hopping planner for bipeds (ROS 2 Jazzy).',
+        epilog="Run 'bcr-hop COMMAND --help' for a command's options.")
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND',
+                                title='commands')
     chosen = next((arg for arg in argv if not arg.startswith('-')), None)
-    for name in SUBCOMMANDS:
+    for name, (_, summary) in SUBCOMMANDS.items():
         if name == chosen:
             module = _load(name)
-            p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+            p = sub.add_parser(name, help=summary, description=module.HELP)
             module.add_arguments(p)
             p.set_defaults(_run=module.run)
         else:
-            sub.add_parser(name, add_help=False)
+            sub.add_parser(name, help=summary, add_help=False)
     return parser
 
 
