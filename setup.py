@@ -30,6 +30,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', _files('config/*.yaml')),
+        ('share/' + package_name + '/launch', _files('launch/*.launch.py')),
         ('share/' + package_name + '/urdf', _files('bcr_hop_planner/data/*.urdf')),
         ('share/' + package_name + '/msg_docs', _files('msg_docs/*.md')),
         *_LIB_WRAPPER,

@@ -46,6 +46,7 @@ def check_layout(prefix: str) -> None:
                                        'packages', PACKAGE))
     assert os.path.isfile(os.path.join(prefix, 'share', PACKAGE, 'package.xml'))
     assert os.path.isfile(os.path.join(prefix, 'share', PACKAGE, 'config', 'planner.yaml'))
+    assert os.path.isfile(os.path.join(prefix, 'share', PACKAGE, 'launch', 'planner.launch.py'))
 
 
 def check_node_starts(executable: str, prefix: str) -> None:
