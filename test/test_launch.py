@@ -48,7 +48,7 @@ LAUNCH_AVAILABLE = all(importlib.util.find_spec(name) is not None
 @pytest.mark.skipif(not LAUNCH_AVAILABLE, reason='launch and launch_ros are not importable here '
                     '(ros2/launch is not on PyPI); this test runs on a ROS 2 Jazzy install')
 def test_the_launch_file_starts_a_namespaced_node():  # pragma: no cover - needs ros2/launch
-    script = textwrap.dedent(f'''
+    script = textwrap.dedent(f"""
         import sys, threading, time
         import rclpy
         from launch import LaunchDescription, LaunchService
@@ -72,7 +72,7 @@ def test_the_launch_file_starts_a_namespaced_node():  # pragma: no cover - needs
         threading.Thread(target=probe, daemon=True).start()
         code = service.run()
         print('FOUND' if found else 'MISSING', code)
-    ''')
+    """)
     env = node_environment(os.environ.get('AMENT_PREFIX_PATH', ''))
     result = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
                             timeout=90, env=env)
