@@ -44,7 +44,8 @@ CUSTOM_RECORDED_BY = 'bcr_hop/recorded_by'
 ROLE_CLOCK = 'clock'
 ROLE_OUTPUT = 'output'
 ROLE_INPUT = 'input'
-ROLE_RANK = {ROLE_CLOCK: 0, ROLE_OUTPUT: 1, ROLE_INPUT: 2}
+ROLE_VIEWER = 'viewer'  # derived from the outputs for viewers (/tf, ...); never compared
+ROLE_RANK = {ROLE_CLOCK: 0, ROLE_OUTPUT: 1, ROLE_INPUT: 2, ROLE_VIEWER: 3}
 
 # Message types whose CDR payload starts with a std_msgs/Header or a builtin Time.
 _STAMP_FIRST_TYPES = frozenset({
@@ -69,6 +70,8 @@ class TopicSpec:
         role: :data:`ROLE_CLOCK`, :data:`ROLE_INPUT` (fed to the node) or :data:`ROLE_OUTPUT`.
         reliable: Offered QoS reliability (True: reliable, False: best effort).
         depth: Offered QoS history depth [messages].
+        transient_local: Offered QoS durability (True: transient local, as /tf_static and
+            /robot_description are published; False: volatile).
     """
 
     name: str
@@ -76,6 +79,7 @@ class TopicSpec:
     role: str
     reliable: bool = True
     depth: int = 10
+    transient_local: bool = False
 
     def __post_init__(self) -> None:
         """Validate the name, the type and the role."""
@@ -105,6 +109,15 @@ PLANNER_OUTPUTS = (
     TopicSpec('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', ROLE_OUTPUT),
 )
 PLANNER_TOPICS = (CLOCK_TOPIC, *PLANNER_INPUTS, *PLANNER_OUTPUTS)
+# What viewers (Foxglove, RViz) need to show the robot, derived from the outputs
+# (bcr_hop_planner.bags.viewer): the TF tree of every tick, the fixed joints, the URDF.
+VIEWER_TOPICS = (
+    TopicSpec('/tf', 'tf2_msgs/msg/TFMessage', ROLE_VIEWER, depth=100),
+    TopicSpec('/tf_static', 'tf2_msgs/msg/TFMessage', ROLE_VIEWER, depth=1,
+              transient_local=True),
+    TopicSpec('/robot_description', 'std_msgs/msg/String', ROLE_VIEWER, depth=1,
+              transient_local=True),
+)
 
 # Not compared by default: /diagnostics carries wall-clock timing (IK time per tick).
 DEFAULT_UNCOMPARED = ('/diagnostics',)
@@ -127,7 +140,8 @@ def _qos(spec: TopicSpec):
     zero = QosTime(0, 0)
     return Qos(QosHistory.KEEP_LAST, spec.depth,
                QosReliability.RELIABLE if spec.reliable else QosReliability.BEST_EFFORT,
-               QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+               QosDurability.TRANSIENT_LOCAL if spec.transient_local else QosDurability.VOLATILE,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
 
 
 def stamp_ns(raw: bytes, msgtype: str) -> Optional[int]:
@@ -324,11 +338,12 @@ def decode(raw: bytes, msgtype: str) -> Any:
         raise BagError(f'cannot decode a {msgtype} message ({len(raw)} bytes): {exn}') from exn
 
 
-def _role_of(name: str) -> str:
-    for spec in PLANNER_TOPICS:
-        if spec.name == name:
-            return spec.role
-    return ROLE_OUTPUT
+def _spec_of(name: str, msgtype: str) -> TopicSpec:
+    """The known spec of a topic (its role and QoS), else an output with the default QoS."""
+    for spec in (*PLANNER_TOPICS, *VIEWER_TOPICS):
+        if spec.name == name and spec.msgtype == msgtype:
+            return spec
+    return TopicSpec(name, msgtype, ROLE_OUTPUT)
 
 
 def read_bag(path: Path | str, topics: Optional[Iterable[str]] = None) -> Bag:
@@ -354,8 +369,7 @@ def read_bag(path: Path | str, topics: Optional[Iterable[str]] = None) -> Bag:
             specs: dict[str, TopicSpec] = {}
             for connection in reader.connections:
                 if wanted is None or connection.topic in wanted:
-                    specs[connection.topic] = TopicSpec(
-                        connection.topic, connection.msgtype, _role_of(connection.topic))
+                    specs[connection.topic] = _spec_of(connection.topic, connection.msgtype)
             connections = [c for c in reader.connections if c.topic in specs]
             rows = []
             for order, (connection, log_time, raw) in enumerate(reader.messages(connections)):

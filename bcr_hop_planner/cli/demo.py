@@ -51,4 +51,8 @@ def run(args: argparse.Namespace) -> int:
         plots=not args.no_plots, com_feedback=not args.no_com_feedback)
     interrupt_on_signals()
     result = run_demo(args.out, settings, progress=not args.quiet)
+    from bcr_hop_planner.bags.viewer import add_viewer_topics
+    counts = add_viewer_topics(result.bag)
+    print('  viewer   ' + ', '.join(f'{topic} {count}' for topic, count in counts.items())
+          + '  (the robot in Foxglove / RViz)')
     return 0 if result.hops_completed + result.goals_rejected >= len(sequence) else 1

@@ -94,4 +94,8 @@ def record_running_system(out: Path, duration_s: Optional[float] = None,
         return 130
     counts = ', '.join(f'{name} {count}' for name, count in writer.counts.items() if count)
     print(f'wrote {out}: {counts or "no message"}')
+    if writer.counts.get('/joint_states') and writer.counts.get('/base_pose'):
+        from bcr_hop_planner.bags.viewer import add_viewer_topics
+        added = add_viewer_topics(out)
+        print('added ' + ', '.join(f'{topic} {count}' for topic, count in added.items()))
     return 0
