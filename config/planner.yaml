@@ -21,6 +21,11 @@
       y: 0.0  # [m] initial feet midpoint y in the world frame
       yaw: 0.0  # [rad] initial feet yaw
       com_height: 0.26  # [m] initial standing COM height above the ground
+    robot:
+      left_sole_frame: 'l_sole'  # [-] frame at the centre of the left sole, z up, on the ground
+      right_sole_frame: 'r_sole'  # [-] frame at the centre of the right sole
+      trunk_frame: 'torso'  # [-] frame whose attitude the trunk task keeps upright
+      characteristic_length: 0.0  # [m] l of the IK weights (eq. 25), e.g. the robot's height; 0 = derived from the URDF (height of the upright robot)
     hop:
       T1: 0.2  # [s] Lift-off time, >= MIN_PHASE_DURATION (0.01 s)
       T2: 0.3  # [s] Landing time, >= T1 + MIN_PHASE_DURATION

@@ -281,7 +281,8 @@ def describe(robot: RobotModel) -> dict:
     """Measured specifications of a robot (for the README table): size, mass, COM, limits.
 
     Upright means every joint at 0 (clipped to its limits) with the soles on z = 0; the
-    height is the top of the collision geometry (of the highest joint without a URDF text).
+    height is the top of the collision boxes and cylinders (the highest joint when there is no
+    URDF text or its meshes cannot be found).
     """
     joints = np.clip(np.zeros(len(robot.joint_names)), robot.joint_position_lower,
                      robot.joint_position_upper)
@@ -291,9 +292,14 @@ def describe(robot: RobotModel) -> dict:
     right = robot.right_sole_transform(q)[:3, 3]
     pin.forwardKinematics(robot.model, robot.data, q)
     top = max(float(robot.data.oMi[i].translation[2]) for i in range(1, robot.model.njoints))
+    geometry = None
     if robot.urdf_xml is not None:  # top of the collision boxes and cylinders
-        geometry = pin.buildGeomFromUrdfString(robot.model, robot.urdf_xml,
-                                               pin.GeometryType.COLLISION)
+        try:
+            geometry = pin.buildGeomFromUrdfString(robot.model, robot.urdf_xml,
+                                                   pin.GeometryType.COLLISION)
+        except ValueError:  # meshes that cannot be found (package:// URIs): joints only
+            geometry = None
+    if geometry is not None:
         geometry_data = geometry.createData()
         pin.updateGeometryPlacements(robot.model, robot.data, geometry, geometry_data)
         corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])

@@ -94,8 +94,7 @@ class HopPlannerNode(Node):
     def __init__(self, node_name: str = 'planner_node', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         config = ros_params.declare_parameters(self)
-        from bcr_hop_planner.robot.model import default_robot, load_robot
-        robot = load_robot(urdf_path=config.urdf_path) if config.urdf_path else default_robot()
+        robot = ros_params.load_configured_robot(config)
         _warm_up_planner(config)
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         # The hop plans (1-2 ms each) run in this worker, launched plan_ahead_s before the hop
@@ -437,9 +436,8 @@ class HopPlannerNode(Node):
     def robot_description_callback(self, msg: String) -> None:
         """Replace the robot model (from the next tick without a hop in flight)."""
         self.received_counts['robot_description'] += 1
-        from bcr_hop_planner.robot.model import load_robot
         try:
-            robot = load_robot(urdf_xml=msg.data)
+            robot = ros_params.load_configured_robot(self.config, urdf_xml=msg.data)
         except BcrError as exn:
             self.get_logger().warning(f'robot_description rejected, keeping the current model: '
                                       f'{exn}')

@@ -200,11 +200,25 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('start.com_height', 0.26, 'm', 'initial standing COM height above the ground',
               0.05, 3.0, True),
 )
+# The robot's frames (any URDF): validated when the robot is loaded, where a wrong name gets an
+# error that lists candidate frames.
+ROBOT_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('robot.left_sole_frame', 'l_sole', '-', 'frame at the centre of the left sole, '
+              'z up, on the ground', read_only=True),
+    ParamSpec('robot.right_sole_frame', 'r_sole', '-', 'frame at the centre of the right sole',
+              read_only=True),
+    ParamSpec('robot.trunk_frame', 'torso', '-', 'frame whose attitude the trunk task keeps '
+              'upright', read_only=True),
+    ParamSpec('robot.characteristic_length', 0.0, 'm', 'l of the IK weights (eq. 25), e.g. '
+              "the robot's height; 0 = derived from the URDF (height of the upright robot)",
+              0.0, 100.0, True),
+)
 HOP_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(HopParams, HOP_PREFIX))
 FEET_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(FootGeometry, FEET_PREFIX))
 IK_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(IkWeights, IK_PREFIX, _IK_RANGES,
                                                          read_only=True))
-PARAMETER_SPECS: tuple[ParamSpec, ...] = NODE_SPECS + HOP_SPECS + FEET_SPECS + IK_SPECS
+PARAMETER_SPECS: tuple[ParamSpec, ...] = (NODE_SPECS + ROBOT_SPECS + HOP_SPECS + FEET_SPECS
+                                           + IK_SPECS)
 SPECS_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in PARAMETER_SPECS}
 
 
@@ -225,6 +239,8 @@ class NodeConfig:
         realtime_priority: SCHED_FIFO priority of the control thread (0 = off).
         lookahead: Wall clock: compute the IK of the coming ticks in a helper process.
         ik_weights: Weights and iteration settings of the IK.
+        robot: Frame names of the robot; ``characteristic_length`` 0 means derived from the
+            URDF (:func:`load_configured_robot`).
     """
 
     params: HopParams
@@ -239,6 +255,12 @@ class NodeConfig:
     realtime_priority: int = 0
     ik_weights: IkWeights = IkWeights()
     lookahead: bool = True
+    robot: RobotFrames = None  # type: ignore[assignment]  # set in __post_init__
+
+    def __post_init__(self) -> None:
+        """Default the robot frames to the shipped robot's."""
+        if self.robot is None:
+            object.__setattr__(self, 'robot', RobotFrames())
 
     @property
     def diagnostics_every_ticks(self) -> int:
@@ -299,10 +321,67 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     start = standing_start(feet, float(merged['start.com_height']),
                            (float(merged['start.x']), float(merged['start.y'])),
                            float(merged['start.yaw']))
+    robot = RobotFrames(str(merged['robot.left_sole_frame']),
+                        str(merged['robot.right_sole_frame']), str(merged['robot.trunk_frame']),
+                        float(merged['robot.characteristic_length']))
     return NodeConfig(params, feet, settings, int(rate), world_frame,
                       str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start,
                       str(merged['timing_log_path']), int(merged['realtime_priority']),
-                      ik_weights, bool(merged['lookahead']))
+                      ik_weights, bool(merged['lookahead']), robot)
+
+
+@dataclass(frozen=True)
+class RobotFrames:
+    """The ``robot.*`` parameters.
+
+    Attributes:
+        left_sole_frame: Frame at the centre of the left sole.
+        right_sole_frame: Frame at the centre of the right sole.
+        trunk_frame: Frame whose attitude the trunk task regulates.
+        characteristic_length: l of eq. 25 [m]; 0 = derived from the URDF.
+    """
+
+    left_sole_frame: str = 'l_sole'
+    right_sole_frame: str = 'r_sole'
+    trunk_frame: str = 'torso'
+    characteristic_length: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Check the names are not empty and the length is finite and >= 0."""
+        for name in ('left_sole_frame', 'right_sole_frame', 'trunk_frame'):
+            if not getattr(self, name):
+                raise ConfigError(f'robot.{name} must name a frame of the URDF, got an empty '
+                                  'string')
+        if not (math.isfinite(self.characteristic_length) and self.characteristic_length >= 0):
+            raise ConfigError(f'robot.characteristic_length must be >= 0 m (0 = from the '
+                              f'URDF), got {self.characteristic_length}')
+
+
+def load_configured_robot(config: NodeConfig, urdf_xml: Optional[str] = None) -> Any:
+    """Load the node's robot with the ``robot.*`` frames.
+
+    The URDF is ``urdf_xml`` (a robot_description message) if given, else ``urdf_path``, else
+    the shipped robot's.
+
+    Raises:
+        ModelError: Unreadable URDF, or a frame that is not in it (the message lists candidate
+            frames).
+    """
+    from dataclasses import replace
+
+    from bcr_hop_planner.robot.model import (default_urdf_path, describe, load_robot,
+                                             RobotConfig)
+    frames = config.robot
+    source = ({'urdf_xml': urdf_xml} if urdf_xml is not None
+              else {'urdf_path': config.urdf_path or default_urdf_path()})
+    robot_config = RobotConfig(frames.left_sole_frame, frames.right_sole_frame,
+                               frames.trunk_frame,
+                               characteristic_length=frames.characteristic_length or 1.0)
+    robot = load_robot(**source, config=robot_config)
+    if frames.characteristic_length == 0.0:
+        robot = load_robot(**source, config=replace(
+            robot_config, characteristic_length=float(describe(robot)['height_upright_m'])))
+    return robot
 
 
 def declare_parameters(node: Any) -> NodeConfig:
