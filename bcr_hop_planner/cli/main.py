@@ -23,6 +23,7 @@ SUBCOMMANDS = {
     'replay': 'replay',
     'plot': 'plot',
     'sim': 'sim',
+    'check': 'check',
 }
 
 
