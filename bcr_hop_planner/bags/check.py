@@ -271,11 +271,14 @@ def tick_quantities(robot: RobotModel, motion: RecordedMotion,
     torque = np.zeros((n, len(robot.joint_names)))
     flags, contacts = _contacts(model, data, robot, motion, support)
     for k in range(n):
-        tau = pin.rnea(model, data, q[k], v[k], a[k])
-        wrench = data.oMi[1].act(pin.Force(tau[:6]))  # about the world origin, world axes
+        # computeCentroidalMomentum runs the forward kinematics of q[k] (oMi); rnea does not
+        # update oMi, so the base placement is read before it
         hg = pin.computeCentroidalMomentum(model, data, q[k], v[k])
+        base_to_world = data.oMi[1].copy()
         com[k] = data.com[0]
         momentum[k] = hg.angular
+        tau = pin.rnea(model, data, q[k], v[k], a[k])
+        wrench = base_to_world.act(pin.Force(tau[:6]))  # about the world origin, world axes
         force[k] = wrench.linear
         moment[k] = wrench.angular - np.cross(com[k], wrench.linear)
         torque[k] = tau[robot.joint_v_indices]
