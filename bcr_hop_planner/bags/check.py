@@ -425,33 +425,27 @@ def range_metrics(robot: RobotModel, motion: RecordedMotion, ticks: TickQuantiti
 def failed_checks(metrics: CheckMetrics, thresholds: CheckThresholds) -> tuple[str, ...]:
     """Return one line per threshold the metrics break (empty: the motion passes)."""
     m, th = metrics, thresholds
+    tolerance_mm = th.zmp_polygon_tolerance_m * 1e3
+    # (what, value, limit, unit) of each check
     checks = (
-        (m.zmp_outside_time_s <= th.zmp_outside_time_max_s,
-         f'ZMP outside the soles (+{th.zmp_polygon_tolerance_m * 1e3:g} mm) for '
-         f'{m.zmp_outside_time_s:.3f} s > {th.zmp_outside_time_max_s:g} s'),
-        (m.pulling_time_s <= th.pulling_time_max_s,
-         f'pulling (Fz < 0 in support) for {m.pulling_time_s:.3f} s > '
-         f'{th.pulling_time_max_s:g} s'),
-        (m.flight_force_ratio_max <= th.flight_force_ratio_max,
-         f'flight residual force {m.flight_force_ratio_max:.3g} m g > '
-         f'{th.flight_force_ratio_max:g} m g'),
-        (m.com_error_max_m <= th.com_error_max_m,
-         f'published COM {m.com_error_max_m * 1e3:.3g} mm from com_reference > '
-         f'{th.com_error_max_m * 1e3:g} mm'),
-        (m.joint_acceleration_p99 <= th.joint_acceleration_p99_max,
-         f'joint acceleration p99 {m.joint_acceleration_p99:.4g} rad/s^2 > '
-         f'{th.joint_acceleration_p99_max:g}'),
-        (m.joint_acceleration_max <= th.joint_acceleration_max,
-         f'joint acceleration max {m.joint_acceleration_max:.4g} rad/s^2 > '
-         f'{th.joint_acceleration_max:g} ({m.joint_acceleration_worst_joint})'),
-        (m.velocity_limit_ticks <= th.velocity_limit_ticks_max,
-         f'{m.velocity_limit_ticks} ticks over the velocity limits > '
-         f'{th.velocity_limit_ticks_max}'),
-        (m.effort_ratio_max <= th.effort_ratio_max,
-         f'torque {m.effort_ratio_max:.3g} x the effort limit > {th.effort_ratio_max:g} '
-         f'({", ".join(m.worst_effort_joints)})'),
+        (f'ZMP outside the soles (+{tolerance_mm:g} mm)', m.zmp_outside_time_s,
+         th.zmp_outside_time_max_s, 's'),
+        ('pulling (Fz < 0 in support)', m.pulling_time_s, th.pulling_time_max_s, 's'),
+        ('flight residual force |F|', m.flight_force_ratio_max, th.flight_force_ratio_max,
+         'm g'),
+        ('published COM from com_reference', m.com_error_max_m * 1e3, th.com_error_max_m * 1e3,
+         'mm'),
+        ('joint acceleration p99', m.joint_acceleration_p99, th.joint_acceleration_p99_max,
+         'rad/s^2'),
+        (f'joint acceleration max ({m.joint_acceleration_worst_joint})',
+         m.joint_acceleration_max, th.joint_acceleration_max, 'rad/s^2'),
+        ('ticks over the velocity limits', m.velocity_limit_ticks, th.velocity_limit_ticks_max,
+         'ticks'),
+        (f'torque / effort limit ({", ".join(m.worst_effort_joints)})', m.effort_ratio_max,
+         th.effort_ratio_max, 'x'),
     )
-    return tuple(message for ok, message in checks if not ok)
+    return tuple(f'{what}: {value:.4g} {unit} > {limit:g} {unit}'
+                 for what, value, limit, unit in checks if not value <= limit)
 
 
 @dataclass(frozen=True)
