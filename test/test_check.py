@@ -312,3 +312,13 @@ def test_the_table_names_each_failed_threshold(capsys):
     for line in report['failures']:
         assert f'FAIL {line}' in out
     assert ('PASS' in out) == report['passed']
+
+
+def test_urdf_option_picks_the_robot(capsys):
+    from bcr_hop_planner.robot.model import default_urdf_path
+    main(['check', str(GOLDEN_BAG), '--json'])
+    default = json.loads(capsys.readouterr().out)
+    main(['check', str(GOLDEN_BAG), '--json', '--urdf', default_urdf_path()])
+    assert json.loads(capsys.readouterr().out) == default  # the bag records no urdf_path
+    assert main(['check', str(GOLDEN_BAG), '--urdf', '/nonexistent.urdf']) == 2
+    assert 'URDF file not found' in capsys.readouterr().err

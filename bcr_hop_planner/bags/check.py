@@ -174,6 +174,13 @@ class TickQuantities:
     joint_torque: np.ndarray
     joint_acceleration: np.ndarray
 
+    def __post_init__(self) -> None:
+        """Make every array read-only."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+
 
 def central_differences(model: pin.Model, q: np.ndarray, t: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -532,12 +539,16 @@ def motion_from_bag(bag: Bag, robot: RobotModel) -> RecordedMotion:
 
 def _velocities(stamps: np.ndarray, joints: np.ndarray, by_stamp: Mapping[int, np.ndarray],
                 order: Sequence[int]) -> np.ndarray:
-    """Published velocities; backward differences of the positions where none was filled."""
+    """Published velocities; backward differences of the positions where none was filled.
+
+    A ``velocity`` array that is empty (or not one entry per joint, against the JointState
+    contract) is replaced by ``(q_k - q_{k-1}) / (t_k - t_{k-1})`` (0 at the first tick).
+    """
     fallback = np.zeros_like(joints)
     fallback[1:] = np.diff(joints, axis=0) / (np.diff(stamps)[:, None] / NS_PER_S)
     out = fallback.copy()
     for k, stamp in enumerate(stamps):
         published: Optional[np.ndarray] = by_stamp.get(int(stamp))
-        if published is not None and published.size:
+        if published is not None and published.size == joints.shape[1]:
             out[k] = published[order]
     return out
