@@ -25,6 +25,7 @@ SUBCOMMANDS = {
     'replay': ('replay', 'replay a recorded bag into a fresh in-process planner node'),
     'plot': ('plot', 'write PNG plots'),
     'sim': ('sim', 'hop the shipped robot in MuJoCo'),
+    'check': ('check', 'judge a recorded bag by whole-body inverse dynamics'),
 }
 
 
