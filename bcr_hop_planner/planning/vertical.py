@@ -382,3 +382,30 @@ def _bump_qp(phi: np.ndarray, rhs: np.ndarray, p_mat: np.ndarray,
         if np.all(np.isfinite(d)) and np.all(phi @ d >= rhs - 1e-7):
             return d
     return None
+
+
+def plan_landing_vertical(z_touchdown: float, vz_touchdown: float, z_end: float, h: float,
+                          params: HopParams) -> tuple[tuple[float, ...], np.ndarray]:
+    """The landing support z(s) of the default profile, from a measured touchdown.
+
+    The same family as :func:`plan_vertical`'s landing phase: the quintic Hermite polynomial
+    from (z, z', z'' = -g) at touchdown to (z_end, 0, 0) after ``h`` seconds, plus the bumps
+    that keep ``u = z'' + g`` as flat as possible within the force bound (``u >= 0``, and
+    ``>= fz_margin`` after the ``fz_window`` part of the phase). z'' is continuous with the
+    ballistic flight at touchdown.
+
+    Args:
+        z_touchdown: Absolute COM height at touchdown [m].
+        vz_touchdown: Vertical COM velocity at touchdown [m/s].
+        z_end: Absolute COM height at the end of the support [m].
+        h: Duration of the landing support [s], > 0.
+        params: Hop parameters (gravity, fz_margin, fz_window).
+
+    Returns:
+        (ascending coefficients in s = t - t_touchdown, u on the verification grid).
+
+    Raises:
+        InfeasibleGoal: No profile of the family meets the force bound.
+    """
+    coeffs = quintic_hermite(z_touchdown, vz_touchdown, -params.gravity, z_end, 0.0, 0.0, h)
+    return _enforce_bound(coeffs, h, h, params, 0.0)

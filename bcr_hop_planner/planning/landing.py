@@ -1,0 +1,317 @@
+"""The landing support replanned from the measured touchdown (BCR from an arbitrary state).
+
+A hop plan assumes that the feet touch the ground at ``T2``. A real robot touches down a little
+earlier or later, at a COM state that differs from the plan. :func:`replan_landing` plans the
+landing support phase again from the measured COM state at the measured touchdown instant
+``t_td``, for the same support duration ``h = T - T2`` (so the hop now ends at ``t_td + h``):
+
+- **Vertical:** :func:`~bcr_hop_planner.planning.vertical.plan_landing_vertical`, from the
+  measured height and vertical velocity (``z'' = -g`` at touchdown, continuous with the flight)
+  to the planned end height at rest, never pulling.
+- **Horizontal:** the BCR ZMP of the landing phase (eq. 13), ``xZ(s) = xZT - (xZT - xZ2)
+  exp(-beta wT s)`` from the landing support centre ``xZ2``, and the COM given by eq. 4,
+  ``x'' = w^2(t) (x - xZ)``, with the true ``w^2(t) = (z'' + g) / (z - zground)`` of the new
+  vertical profile, integrated (RK4, ``STEPS`` steps) from the measured ``(x, x')``. The ODE is
+  linear in ``xZT``, so the end state is an affine function of ``xZT``, obtained exactly from two
+  integrations; ``xZT`` is the BCR relaxation (eq. 19) with that true end state: it minimises
+  ``(xZT - xZT_d)^2 / q2 + (xT - xT_d)^2 / q3 + ((vT - vT_d) / wT)^2 / q4`` with the desired
+  values of the original plan (support centre, the goal's end COM state), subject to the ZMP
+  staying inside the landing polygon shrunk by ``zmp_margin`` (it moves on a segment from the
+  centre, so its end point decides; the constrained optimum is a weighted projection onto a
+  convex polygon, found exactly edge by edge). No interference is left: the sampled COM
+  satisfies eq. 4 with the sampled ZMP up to the integration error.
+
+:class:`LandingReplan` has the interface the controller uses of a
+:class:`~bcr_hop_planner.planning.planner.HopPlan` (``sample``, ``duration``, ``end_state``,
+``end_start_state``, ``end_feet``, ``start``, ``goal``, ``params``, ``feet``): before ``t_td``
+it is the original plan, after it the new landing. :func:`flight_sample` extends a flight whose
+touchdown has not come at ``T2``: ballistic COM, feet held at their landing poses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+from typing import Any, Optional
+
+import numpy as np
+
+from bcr_hop_planner.exceptions import ConfigError, InfeasibleGoal
+from bcr_hop_planner.planning.config import ComState, StartState
+from bcr_hop_planner.planning.horizontal import polygon_halfplanes
+from bcr_hop_planner.planning.sample import PlanSample, sole_transform
+from bcr_hop_planner.planning.vertical import plan_landing_vertical, poly_eval
+
+STEPS = 200  # RK4 steps over the landing support
+MAX_TOUCHDOWN_POSITION_ERROR_M = 0.05  # a measured COM farther than this from the plan: refused
+
+
+def _shrunk_vertices(polygon: np.ndarray, margin: float) -> np.ndarray:
+    """Vertices (CCW) of a convex CCW polygon shrunk by ``margin`` [m]."""
+    normals, offsets = polygon_halfplanes(polygon, margin)
+    n = len(normals)
+    out = []
+    for k in range(n):  # vertex k+1 is the intersection of edges k and k+1
+        a = np.array([normals[k], normals[(k + 1) % n]])
+        b = np.array([offsets[k], offsets[(k + 1) % n]])
+        out.append(np.linalg.solve(a, b))
+    return np.array(out)
+
+
+def _weighted_projection(target: np.ndarray, weights: np.ndarray,
+                         vertices: np.ndarray) -> np.ndarray:
+    """Argmin over the convex polygon of ``sum(weights * (p - target)^2)`` (exact)."""
+    normals, offsets = polygon_halfplanes(vertices, 0.0)
+    if np.all(normals @ target <= offsets + 1e-12):
+        return target
+    best, best_cost = None, math.inf
+    for k in range(len(vertices)):
+        a, b = vertices[k], vertices[(k + 1) % len(vertices)]
+        e = b - a
+        denominator = float(np.sum(weights * e * e))
+        lam = 0.0 if denominator <= 0.0 else float(np.sum(weights * e * (target - a))
+                                                     / denominator)
+        point = a + min(max(lam, 0.0), 1.0) * e
+        cost = float(np.sum(weights * (point - target) ** 2))
+        if cost < best_cost:
+            best, best_cost = point, cost
+    return best
+
+
+class LandingReplan:
+    """A hop whose landing support was replanned from the measured touchdown.
+
+    Attributes:
+        original: The plan that was in flight.
+        t_touchdown: Hop time of the measured touchdown [s].
+        duration: New end of the hop, ``t_touchdown + (T - T2)`` [s].
+        params, start, goal, feet, end_feet: Those of the original plan.
+        ground_height: Ground height under the landing feet [m].
+        end_state: COM state at ``duration``.
+        end_start_state: ``StartState(end_state, *end_feet)``.
+        zmp_end_in_world: The relaxed end ZMP target ``(xZT, yZT)`` [m].
+        end_error_m: Distance of the end COM (x, y) from the original plan's end [m].
+        min_fz_margin: min of ``z'' + g`` over the new landing support [m/s^2].
+    """
+
+    def __init__(self, original: Any, t_touchdown: float, com: ComState,
+                 ground_height: float) -> None:
+        """Plan the new landing (use :func:`replan_landing`, which validates the inputs)."""
+        p = original.params
+        g = p.gravity
+        h = p.T - p.T2
+        self.original = original
+        self.params, self.start, self.goal, self.feet = (original.params, original.start,
+                                                         original.goal, original.feet)
+        self.t_touchdown = float(t_touchdown)
+        self.duration = self.t_touchdown + h
+        self.ground_height = float(ground_height)
+        z_end = self.ground_height + p.zT
+        pos = np.asarray(com.position_in_world, dtype=float)
+        vel = np.asarray(com.velocity_in_world, dtype=float)
+        coeffs, u = plan_landing_vertical(float(pos[2]), float(vel[2]), z_end, h, p)
+        self._coeffs = coeffs
+        self.min_fz_margin = float(np.min(u))
+        w_t = math.sqrt(g / p.zT)
+        beta = p.beta
+        left, right = original.end_feet
+        shift = np.array([0.0, 0.0, self.ground_height - original.goal.ground_height])
+        self.end_feet = (replace(left, position_in_world=left.position_in_world + shift),
+                         replace(right, position_in_world=right.position_in_world + shift))
+        self._transforms = tuple(sole_transform(f.position_in_world, f.yaw)
+                                 for f in self.end_feet)
+        centre = 0.5 * (self.end_feet[0].position_in_world[:2]
+                        + self.end_feet[1].position_in_world[:2])
+        landing_sample = original.sample(p.T)
+        self._polygon = np.array(landing_sample.support_polygon_in_world)
+        self._polygon = self._polygon + (centre - 0.5 * (left.position_in_world[:2]
+                                                         + right.position_in_world[:2]))
+        # two integrations of the linear ODE (superposition in xZT), x and y together
+        step = h / STEPS
+        # columns: (base x, base y, unit x, unit y): the measured start with xZT = xZ2, and
+        # the response to a unit xZT - xZ2 from rest
+        rows = self._integrate(np.concatenate([pos[:2], np.zeros(2)]),
+                               np.concatenate([vel[:2], np.zeros(2)]),
+                               np.concatenate([centre, np.zeros(2)]),
+                               np.array([0.0, 0.0, 1.0, 1.0]), step)
+        base = np.concatenate([rows[:, 0, :2], rows[:, 1, :2]], axis=1)
+        unit = np.concatenate([rows[:, 0, 2:], rows[:, 1, 2:]], axis=1)
+        target_pos = np.asarray(original.end_state.position_in_world[:2], dtype=float)
+        # the end COM lands on the original plan's end (the planner's landing correction, in
+        # one step: the end position is affine in d = xZT - xZ2); the end velocity follows
+        xe, ue = base[-1, 0:2], unit[-1, 0:2]
+        d_exact = (target_pos - xe) / ue
+        # the ZMP ends at centre + k d (k < 1): keep that point in the shrunk polygon; if it
+        # cannot, the closest end (metric ue^2) the soles allow
+        k = 1.0 - float(math.exp(-beta * w_t * h))
+        vertices = (_shrunk_vertices(self._polygon, p.zmp_margin) - centre) / k
+        d = _weighted_projection(d_exact, ue * ue, vertices)
+        self.zmp_end_in_world = centre + d
+        self._centre = centre
+        self._decay_rate = beta * w_t
+        self._step = step
+        self._rows = base + unit * np.concatenate([d, d])  # (x, y, vx, vy) per grid point
+        end = self._com(self.duration)
+        self.end_state = ComState(np.array(end[0]), np.array(end[1]), np.array(end[2]))
+        self.end_start_state = StartState(self.end_state, *self.end_feet)
+        self.end_error_m = float(np.linalg.norm(np.array(end[0][:2]) - target_pos))
+        if self.end_error_m > p.end_tolerance:
+            raise InfeasibleGoal(
+                f'the landing replanned from the touchdown at t={self.t_touchdown:.4f} s (COM '
+                f'{pos.round(4).tolist()}, velocity {vel.round(3).tolist()}) ends '
+                f'{self.end_error_m:.4f} m from the planned end; more than end_tolerance='
+                f'{p.end_tolerance} m: the ZMP would have to leave the landing soles',
+                condition='landing_replan', amount=self.end_error_m - p.end_tolerance)
+
+    def _vertical(self, s: float) -> tuple[float, float, float]:
+        return poly_eval(self._coeffs, min(max(s, 0.0), self.duration - self.t_touchdown))
+
+    def _w2(self, s: float) -> float:
+        z, _, az = self._vertical(s)
+        return max((az + self.params.gravity) / (z - self.ground_height), 0.0)
+
+    def _integrate(self, x0: np.ndarray, v0: np.ndarray, zmp0: np.ndarray, d: np.ndarray,
+                   step: float) -> np.ndarray:
+        """RK4 of x'' = w^2(s) (x - xZ(s)), xZ = zmp0 + d (1 - exp(-beta wT s)), columnwise.
+
+        ``x0``, ``v0``, ``zmp0`` and ``d`` are arrays of one shape (one column per axis and
+        case); w^2 and the ZMP are tabulated at the RK4 half steps once.
+        """
+        p = self.params
+        rate = p.beta * math.sqrt(p.gravity / p.zT)
+        half = np.arange(2 * STEPS + 1) * (0.5 * step)
+        w2 = np.array([self._w2(s) for s in half])
+        ramp = 1.0 - np.exp(-rate * half)
+        rows = np.zeros((STEPS + 1, 2) + np.shape(x0))
+        x, v = np.array(x0, dtype=float), np.array(v0, dtype=float)
+        rows[0] = x, v
+        for n in range(STEPS):
+            i = 2 * n
+            z0, z1, z2 = zmp0 + d * ramp[i], zmp0 + d * ramp[i + 1], zmp0 + d * ramp[i + 2]
+            k1x, k1v = v, w2[i] * (x - z0)
+            k2x = v + 0.5 * step * k1v
+            k2v = w2[i + 1] * (x + 0.5 * step * k1x - z1)
+            k3x = v + 0.5 * step * k2v
+            k3v = w2[i + 1] * (x + 0.5 * step * k2x - z1)
+            k4x = v + step * k3v
+            k4v = w2[i + 2] * (x + step * k3x - z2)
+            x = x + step / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
+            v = v + step / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            rows[n + 1] = x, v
+        return rows
+
+    def zmp_xy(self, t: float) -> np.ndarray:
+        """The replanned ZMP (x, y) at hop time t >= t_touchdown [m]."""
+        s = min(max(t - self.t_touchdown, 0.0), self.duration - self.t_touchdown)
+        return self._centre + (self.zmp_end_in_world - self._centre) * (
+            1.0 - math.exp(-self._decay_rate * s))
+
+    def _com(self, t: float) -> tuple[list, list, list]:
+        s = min(max(t - self.t_touchdown, 0.0), self.duration - self.t_touchdown)
+        z, vz, az = self._vertical(s)
+        h = self._step
+        n = min(int(s / h), STEPS - 1)
+        tau = s / h - n
+        a, b = self._rows[n], self._rows[n + 1]
+        t2, t3 = tau * tau, tau * tau * tau
+        h00, h10, h01, h11 = 2 * t3 - 3 * t2 + 1, t3 - 2 * t2 + tau, -2 * t3 + 3 * t2, t3 - t2
+        d00, d10 = (6 * t2 - 6 * tau) / h, 3 * t2 - 4 * tau + 1
+        d01, d11 = (-6 * t2 + 6 * tau) / h, 3 * t2 - 2 * tau
+        xy = h00 * a[0:2] + h10 * h * a[2:4] + h01 * b[0:2] + h11 * h * b[2:4]
+        vxy = d00 * a[0:2] + d10 * a[2:4] + d01 * b[0:2] + d11 * b[2:4]
+        axy = self._w2(s) * (xy - self.zmp_xy(t))
+        return [*xy, z], [*vxy, vz], [*axy, az]
+
+    def sample(self, t: float) -> PlanSample:
+        """The hop at time t [s]: the original plan before the touchdown, then the new landing.
+
+        Raises:
+            ConfigError: t is negative, NaN or infinite.
+        """
+        t = float(t)
+        if not t >= 0.0 or t == math.inf:
+            raise ConfigError(f'sample time must be finite and >= 0 s, got t={t}')
+        if t < self.t_touchdown:
+            return self.original.sample(t)
+        p = self.params
+        # trunk yaw and task weights as in the original landing phase, by time since touchdown
+        reference = self.original.sample(min(p.T2 + (t - self.t_touchdown), p.T + 1e-9))
+        left, right = self._transforms
+        if t > self.duration:
+            pos = self.end_state.position_in_world
+            return PlanSample(t, 'settled', pos, np.zeros(3), np.zeros(3),
+                              np.array([pos[0], pos[1], self.ground_height]), left, right,
+                              True, True, reference.trunk_yaw, 1.0, 0.0, self._polygon)
+        pos, vel, acc = self._com(t)
+        zmp = self.zmp_xy(t)
+        return PlanSample(t, 'landing_support', np.array(pos), np.array(vel), np.array(acc),
+                          np.array([zmp[0], zmp[1], self.ground_height]), left, right, True,
+                          True, reference.trunk_yaw, reference.weight_trunk_attitude,
+                          reference.weight_angular_momentum, self._polygon)
+
+
+def replan_landing(plan: Any, t_touchdown: float, com: ComState,
+                   ground_height: Optional[float] = None) -> LandingReplan:
+    """Replan the landing support of ``plan`` from the measured touchdown.
+
+    Args:
+        plan: The :class:`~bcr_hop_planner.planning.planner.HopPlan` in flight.
+        t_touchdown: Hop time of the measured touchdown [s], in ``(T1, T)``.
+        com: Measured COM state at the touchdown (world frame).
+        ground_height: Ground height under the landing feet [m] (default: the goal's).
+
+    Returns:
+        The hop with its new landing support.
+
+    Raises:
+        ConfigError: Not a state in flight (t outside (T1, T), non-finite numbers, a COM more
+            than ``MAX_TOUCHDOWN_POSITION_ERROR_M`` from the plan or below the ground).
+        InfeasibleGoal: No landing keeps the feet from pulling and the ZMP inside the soles
+            while ending within ``end_tolerance`` of the planned end.
+    """
+    p = plan.params
+    t = float(t_touchdown)
+    if not (p.T1 < t < p.T):
+        raise ConfigError(f'a touchdown must come after lift-off (T1={p.T1} s) and before the '
+                          f'end of the hop (T={p.T} s), got t_touchdown={t}')
+    if not isinstance(com, ComState):
+        raise ConfigError(f'com must be a ComState, got {type(com).__name__}')
+    ground = plan.goal.ground_height if ground_height is None else float(ground_height)
+    values = np.concatenate([com.position_in_world, com.velocity_in_world, [ground]])
+    if not np.all(np.isfinite(values)):
+        raise ConfigError(f'touchdown state must be finite, got {com} and {ground=}')
+    expected = np.asarray(flight_sample(plan, t).com_position_in_world if t >= p.T2
+                          else plan.sample(t).com_position_in_world)
+    error = float(np.linalg.norm(com.position_in_world - expected))
+    if error > MAX_TOUCHDOWN_POSITION_ERROR_M:
+        raise ConfigError(f'the touchdown COM {com.position_in_world.tolist()} is {error:.3f} m '
+                          f'from the plan ({expected.round(4).tolist()}): more than '
+                          f'{MAX_TOUCHDOWN_POSITION_ERROR_M} m, not this hop')
+    if com.position_in_world[2] - ground <= 0.0:
+        raise ConfigError(f'the touchdown COM height {com.position_in_world[2]} m is not above '
+                          f'the ground ({ground} m)')
+    return LandingReplan(plan, t, com, ground)
+
+
+def flight_sample(plan: Any, t: float) -> PlanSample:
+    """The flight of ``plan`` continued past ``T2`` while no touchdown is measured.
+
+    The COM is ballistic from the planned flight (x, y straight on, z under gravity); the soles
+    are held at their landing poses, not in contact; the ZMP is undefined.
+
+    Raises:
+        ConfigError: ``t`` before ``T2``.
+    """
+    p = plan.params
+    if not t >= p.T2:
+        raise ConfigError(f'flight_sample continues the flight after T2={p.T2} s, got t={t}')
+    before = plan.sample(p.T1 + 0.5 * (p.T2 - p.T1))  # any instant of the flight
+    s = t - before.t
+    g = p.gravity
+    pos = before.com_position_in_world + before.com_velocity_in_world * s
+    pos = pos - np.array([0.0, 0.0, 0.5 * g * s * s])
+    vel = before.com_velocity_in_world - np.array([0.0, 0.0, g * s])
+    left, right = (sole_transform(f.position_in_world, f.yaw) for f in plan.end_feet)
+    yaw = plan.sample(p.T2).trunk_yaw  # the yaw the plan reaches at the planned touchdown
+    return PlanSample(t, 'flight', pos, vel, np.array([0.0, 0.0, -g]), None, left, right,
+                      False, False, yaw, 0.0, 1.0, np.zeros((0, 2)))
