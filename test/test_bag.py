@@ -20,7 +20,6 @@ from bcr_hop_planner.bags.bag import (
     BagMessage,
     BagWriter,
     CLOCK_TOPIC,
-    compare_bags,
     copy_bag,
     decode,
     flat_parameters,
@@ -31,6 +30,7 @@ from bcr_hop_planner.bags.bag import (
     stamp_ns,
     TopicSpec,
 )
+from bcr_hop_planner.bags.compare import compare_bags, message_deviation
 from bcr_hop_planner.exceptions import BagError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -220,7 +220,6 @@ def test_a_missing_message_or_a_changed_string_is_an_infinite_deviation(tmp_path
 
 
 def test_nan_equals_nan_but_not_a_number(tmp_path):
-    from bcr_hop_planner.bags.bag import message_deviation
     T = _store().types
     header = T['std_msgs/msg/Header'](T['builtin_interfaces/msg/Time'](1, 0), 'world')
 

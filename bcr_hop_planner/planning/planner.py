@@ -37,7 +37,6 @@ Pipeline of :func:`plan_hop`:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 from typing import Optional, Sequence
 
@@ -49,65 +48,12 @@ from bcr_hop_planner.exceptions import ConfigError, InfeasibleGoal
 from bcr_hop_planner.planning.feet import support_polygon, swing_pose, wrap_angle, blend
 from bcr_hop_planner.planning.horizontal import BcrSystem, bcr_system, polygon_halfplanes
 from bcr_hop_planner.planning.horizontal import correct_constrained, relax_constrained
+from bcr_hop_planner.planning.report import PlanReport
 from bcr_hop_planner.planning.rkg import gill_prefix_maps
 from bcr_hop_planner.planning.sample import PlanSample, sole_transform
 from bcr_hop_planner.planning.vertical import plan_vertical, poly_on_grid, VerticalProfile
 
 _EMPTY_POLYGON = np.zeros((0, 2))
-
-
-@dataclass(frozen=True)
-class PlanReport:
-    """The numbers of one plan (``bcr-hop plan --json``); tuples are (x, y).
-
-    Attributes:
-        xZ0: Relaxed ZMP at t = 0 of the uncorrected plan [m].
-        xZT: Relaxed ZMP at T of the uncorrected plan [m].
-        xT: Relaxed COM end position of the uncorrected plan [m].
-        vT: Relaxed COM end velocity of the uncorrected plan [m/s].
-        x1: COM at lift-off of the uncorrected BCR plan [m].
-        v1: COM velocity at lift-off of the uncorrected BCR plan [m/s].
-        xZ0_executed: ZMP at t = 0 of the executed (corrected) plan [m].
-        xZT_executed: ZMP parameter xZT of the executed plan [m].
-        desired_end: Desired COM end position [m].
-        end_error_plan: xT of the uncorrected plan minus desired [m].
-        end_error_rkg: Re-integrated COM at T (uncorrected) minus desired [m].
-        end_error_corrected: Executed COM at T minus desired [m].
-        end_velocity_error_rkg: Re-integrated velocity at T (uncorrected) minus desired [m/s].
-        end_velocity_error_corrected: Executed velocity at T minus desired [m/s].
-        min_fz_margin: min of z'' + g over both support phases [m/s^2] (< 0: pulling; 0 in
-            the default mode, reached exactly at lift-off and landing).
-        min_fz_away: min of z'' + g away from lift-off and landing (outside the
-            ``fz_window`` windows) [m/s^2].
-        min_zmp_margin: min distance of the executed ZMP inside the support polygon over both
-            support phases [m] (< 0: outside).
-        w0: Omega used in the take-off phase [1/s].
-        wT: Omega used in the landing phase [1/s].
-        used_qp: Whether OSQP was needed (constrained mode, closed form infeasible).
-        correction_iterations: Landing-correction iterations done.
-    """
-
-    xZ0: tuple[float, float]
-    xZT: tuple[float, float]
-    xT: tuple[float, float]
-    vT: tuple[float, float]
-    x1: tuple[float, float]
-    v1: tuple[float, float]
-    xZ0_executed: tuple[float, float]
-    xZT_executed: tuple[float, float]
-    desired_end: tuple[float, float]
-    end_error_plan: tuple[float, float]
-    end_error_rkg: tuple[float, float]
-    end_error_corrected: tuple[float, float]
-    end_velocity_error_rkg: tuple[float, float]
-    end_velocity_error_corrected: tuple[float, float]
-    min_fz_margin: float
-    min_fz_away: float
-    min_zmp_margin: float
-    w0: float
-    wT: float
-    used_qp: bool
-    correction_iterations: int
 
 
 def _zmp_inside(xi: np.ndarray, halfplanes: tuple, tol: float = 1e-12) -> bool:
@@ -340,15 +286,6 @@ class HopPlan:
             contact = True
         return PlanSample(t, phase, np.array(pos), np.array(vel), np.array(acc), zmp, left,
                           right, contact, contact, yaw, w_w0, w_a, polygon)
-
-    def executed_grid(self) -> dict:
-        """Return the RKG grid of both support phases: {'takeoff'|'landing': (t, x, y, vx, vy)}."""
-        out = {}
-        for name, t0 in (('takeoff', 0.0), ('landing', self.params.T2)):
-            h, n, rows = self._grids[name]
-            arr = np.array(rows)
-            out[name] = (t0 + h * np.arange(n + 1), arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3])
-        return out
 
 
 def _omegas(params: HopParams, z0: float, ground0: float) -> tuple[float, float]:

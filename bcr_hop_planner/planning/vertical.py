@@ -166,18 +166,6 @@ class VerticalProfile:
             return self.z1 + self.vz1 * s - 0.5 * g * s * s, self.vz1 - g * s, -g
         return poly_eval(self.coeffs_landing, min(t, self.T) - self.T2)
 
-    def support_grid(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Return (t, z, z'', z - ground) on n + 1 points of each support phase (2(n+1),)."""
-        t1 = np.linspace(0.0, self.T1, n + 1)
-        t3 = np.linspace(self.T2, self.T, n + 1)
-        c1 = np.array(self.coeffs_takeoff)
-        c3 = np.array(self.coeffs_landing)
-        z = np.concatenate([poly_grid(c1, t1, 0), poly_grid(c3, t3 - self.T2, 0)])
-        a = np.concatenate([poly_grid(c1, t1, 2), poly_grid(c3, t3 - self.T2, 2)])
-        ground = np.concatenate([np.full(n + 1, self.ground_takeoff),
-                                 np.full(n + 1, self.ground_landing)])
-        return np.concatenate([t1, t3]), z, a, z - ground
-
 
 def force_lower_bound(t: np.ndarray, params: HopParams, u0: float) -> np.ndarray:
     """Lower bound on z'' + g of the default profile at support times t [m/s^2].

@@ -5,7 +5,7 @@ again, as the recorded CDR bytes, in the bag's order (:mod:`bcr_hop_planner.bags
 at ``t_k``, then (after the node ran tick ``k`` and its outputs were received) the inputs
 logged at ``t_k``, each one only once the node has taken it in (``node.received_counts``).
 The node's outputs are recorded into a new bag and compared with the recorded ones topic by
-topic (:func:`bcr_hop_planner.bags.bag.compare_bags`).
+topic (:func:`bcr_hop_planner.bags.compare.compare_bags`).
 
 The node gets the parameters stored in the bag (custom_data ``bcr_hop/parameters_yaml``, what
 the demo's node was started with), plus ``use_sim_time`` and any override.
@@ -36,12 +36,9 @@ from bcr_hop_planner.bags.bag import (
     Bag,
     BagWriter,
     CLOCK_TOPIC,
-    compare_bags,
-    Comparison,
     CUSTOM_CONTROL_RATE,
     CUSTOM_PARAMETERS,
     CUSTOM_RECORDED_BY,
-    DEFAULT_UNCOMPARED,
     flat_parameters,
     PLANNER_INPUTS,
     PLANNER_OUTPUTS,
@@ -50,6 +47,7 @@ from bcr_hop_planner.bags.bag import (
     ROLE_INPUT,
     TopicSpec,
 )
+from bcr_hop_planner.bags.compare import compare_bags, Comparison, DEFAULT_UNCOMPARED
 from bcr_hop_planner.exceptions import BagError
 from bcr_hop_planner.ros.recorder import message_class, Recorder
 

@@ -423,10 +423,6 @@ class SimModel:
         data.ctrl[self.velocity_actuator_ids] = joint_velocities
         data.ctrl[self.torque_actuator_ids] = 0.0 if joint_torques is None else joint_torques
 
-    def step_control_period(self, data: mujoco.MjData) -> None:
-        """Advance the physics by one control period (``substeps`` mj_step calls)."""
-        mujoco.mj_step(self.model, data, nstep=int(self.config.substeps))
-
     # ---- measurements ----------------------------------------------------------------------
     def com_state(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Measured whole-body COM position [m] and velocity [m/s] in the world."""
