@@ -281,7 +281,8 @@ def test_bag_and_plots_import_no_ros():
                 if top == 'rclpy' or top.endswith('_msgs'):
                     raise ImportError(name)
         sys.meta_path.insert(0, Blocker())
-        import bcr_hop_planner.bags.bag, bcr_hop_planner.bags.plots
+        import bcr_hop_planner.bags.bag, bcr_hop_planner.bags.analysis
+        import bcr_hop_planner.bags.compare, bcr_hop_planner.bags.figures
         bag = bcr_hop_planner.bags.bag.read_bag(sys.argv[1])
         print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy')))
     """)

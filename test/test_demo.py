@@ -159,7 +159,7 @@ def test_polygon_margin_and_hull_properties():
     import numpy as np
 
     from bcr_hop_planner.planning.config import FootGeometry
-    from bcr_hop_planner.bags.plots import convex_hull, polygon_margin, sole_corners
+    from bcr_hop_planner.bags.analysis import convex_hull, polygon_margin, sole_corners
     rng = np.random.default_rng(3)
     for _ in range(50):
         points = rng.normal(size=(12, 2))
@@ -180,7 +180,7 @@ def test_polygon_margin_and_hull_properties():
 
 
 def test_hops_are_named_from_their_displacement():
-    from bcr_hop_planner.bags.plots import describe_goal, Goal
+    from bcr_hop_planner.bags.analysis import describe_goal, Goal
     start = Goal(0.0, 0.0, 0.0, 0.0, 0)
     names = [describe_goal(Goal(x, y, yaw, 0.0, 0), start) for x, y, yaw in (
         (0.05, 0, 0), (-0.03, 0, 0), (0, 0.04, 0), (0.03, 0.03, 0), (0, 0, 0.3), (0, 0, 0),

@@ -22,16 +22,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the plots, print the table and where the files are."""
-    from bcr_hop_planner.bags import plots
+    from bcr_hop_planner.bags import analysis, figures
     from bcr_hop_planner.bags.bag import read_bag
     from bcr_hop_planner.robot.model import default_robot, load_robot
     bag = read_bag(args.bag)
-    urdf = args.urdf or str(plots.recorded_parameters(bag).get('urdf_path', '') or '')
+    urdf = args.urdf or str(analysis.recorded_parameters(bag).get('urdf_path', '') or '')
     robot = load_robot(urdf_path=urdf) if urdf else default_robot()
-    series = plots.series_from_bag(bag, robot)
+    series = analysis.series_from_bag(bag, robot)
     out = args.out or args.bag.resolve().parent / f'{args.bag.resolve().name}_plots'
-    written = plots.write_plots(series, out, args.prefix)
-    print(plots.format_hop_table(plots.hop_rows(series, plots.diagnostics_by_stamp(bag))))
+    written = figures.write_plots(series, out, args.prefix)
+    print(analysis.format_hop_table(analysis.hop_rows(series, analysis.diagnostics_by_stamp(bag))))
     for path in written:
         print(f'wrote {path}')
     return 0

@@ -175,7 +175,7 @@ class DemoResult:
         goals_rejected: Goals the node rejected.
         node_pid: Process id the node had (it has been stopped).
         node_exit_code: Exit code of the node.
-        rows: The table's rows (:class:`bcr_hop_planner.bags.plots.HopRow`).
+        rows: The table's rows (:class:`bcr_hop_planner.bags.analysis.HopRow`).
     """
 
     out_dir: Path
@@ -565,7 +565,8 @@ def _analyse(out_dir: Path, bag_path: Path, settings: DemoSettings, state: Mappi
              code: int) -> DemoResult:
     import numpy as np
 
-    from bcr_hop_planner.bags import plots
+    from bcr_hop_planner.bags import analysis as plots
+    from bcr_hop_planner.bags import figures
     from bcr_hop_planner.robot.model import default_robot, load_robot
 
     bag = read_bag(bag_path)
@@ -595,7 +596,7 @@ def _analyse(out_dir: Path, bag_path: Path, settings: DemoSettings, state: Mappi
                f'{state["hops_done"]} hops completed, {state["rejected"]} goals rejected')
     written: list[Path] = []
     if settings.plots:
-        written = plots.write_plots(series, out_dir)
+        written = figures.write_plots(series, out_dir)
     (out_dir / 'table.txt').write_text(table + '\n\n' + summary + '\n', 'utf8')
     stream.write('\n' + table + '\n\n' + summary + '\n')
     stream.write(f'\n[demo] everything is in {out_dir.resolve()}:\n'
