@@ -25,6 +25,29 @@ ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = ROOT / 'test' / 'data' / 'golden' / 'demo_bag'
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
+# What the README claims for the demo (docs/readme_numbers.md, "demo: 6 chained hops"):
+#: COM error at the end of each hop, planned and whole-body (IK), "<= 0.033 mm" [m]. The
+#: table prints it in mm to 3 decimals; the golden run prints 0.001/0.001 and 0.000/0.000.
+DEMO_COM_END_ERROR_M = 0.033e-3
+#: Planned ZMP inside the soles: "19.6-49.9 mm" [m] (the smallest margin over a hop's support).
+DEMO_MIN_ZMP_MARGIN_M = 19.6e-3
+#: Flight |L| of the demo hops with the default IK, "0.0035" (ik.velocity_limits off), to the
+#: 4 decimals the table prints [kg m^2/s].
+DEMO_MAX_FLIGHT_L = 0.00355
+CONTROL_PERIOD_S = 1.0 / 500.0    # the demo's control rate; the flight is counted in ticks
+
+
+def _assert_demo_claims(metrics, table: str) -> None:
+    """One hop of a demo run meets the README's demo numbers."""
+    label = f'hop {metrics.index + 1}\n{table}'
+    assert metrics.goal is not None, label
+    assert 0.0 <= metrics.landing_com_error_ref <= DEMO_COM_END_ERROR_M, label
+    assert 0.0 <= metrics.landing_com_error_fk <= DEMO_COM_END_ERROR_M, label
+    assert metrics.min_zmp_margin >= DEMO_MIN_ZMP_MARGIN_M, label
+    assert 0.0 <= metrics.max_angular_momentum <= DEMO_MAX_FLIGHT_L, label
+    # T2 - T1 = 0.1 s, seen as the ticks without a planned ZMP: within one tick
+    assert abs(metrics.flight_time - 0.1) <= CONTROL_PERIOD_S + 1e-9, label
+
 
 def _alive(pid: int) -> bool:
     try:
@@ -50,7 +73,7 @@ def demo(tmp_path_factory):
 
 def test_the_demo_records_every_topic_and_writes_table_and_plots(demo):
     result, text = demo
-    assert result.hops_completed + result.goals_rejected == 2, text
+    assert (result.hops_completed, result.goals_rejected) == (2, 0), text
     assert result.out_dir.is_dir() and str(result.out_dir.resolve()) in text
     bag = read_bag(result.bag)
     for spec in PLANNER_TOPICS:
@@ -73,15 +96,12 @@ def test_the_demo_records_every_topic_and_writes_table_and_plots(demo):
         assert path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 10_000
     assert (result.out_dir / 'node.log').stat().st_size > 0
     assert '[demo] t=' in text  # progress was shown
-    # what the table says is physically sensible for these small hops
-    assert len(result.rows) == result.hops_completed
-    for row in result.rows:
+    # every hop meets the README's demo numbers, at the precision the README states
+    assert len(result.rows) == 2
+    for row, target in zip(result.rows, ((0.03, 0.0, 0.0), (0.03, 0.02, 0.2))):
         m = row.metrics
-        assert m.goal is not None
-        assert m.landing_com_error_fk < 5e-3, table  # whole-body COM lands on the goal
-        assert m.min_zmp_margin > 0.0, table  # planned ZMP inside the soles in support
-        assert 0.0 <= m.max_angular_momentum < 0.05, table  # [kg m^2/s]
-        assert 0.05 < m.flight_time < 0.15, table  # T2 - T1 = 0.1 s
+        _assert_demo_claims(m, table)
+        assert (m.goal.x, m.goal.y, m.goal.yaw) == pytest.approx(target, abs=1e-12), table
         assert 0.0 < row.ik_ms_p50 <= row.ik_ms_p99, table
         assert row.timed_ticks > 100 and 0 <= row.ticks_late <= row.timed_ticks
 
@@ -106,6 +126,21 @@ def test_plot_command_writes_the_plots_of_a_bag(tmp_path, capsys):
                      'demo_top_view.png', 'demo_trunk_pitch.png',
                      'demo_vertical_acceleration.png']
     assert len([line for line in out.splitlines() if re.match(r'\s+\d+ ', line)]) == 2
+
+
+def test_the_golden_demo_bag_meets_the_documented_demo_numbers():
+    from bcr_hop_planner.bags.analysis import format_hop_table, hop_metrics, HopRow, \
+        series_from_bag
+    from bcr_hop_planner.robot.model import default_robot
+    metrics = hop_metrics(series_from_bag(read_bag(GOLDEN), default_robot()))
+    table = (GOLDEN.parent / 'table.txt').read_text()
+    assert len(metrics) == 2, table
+    for m in metrics:
+        _assert_demo_claims(m, table)
+    # the golden table is what these metrics print (same COM, ZMP and |L| columns)
+    printed = format_hop_table([HopRow(m, 0.0, 0.0, 0, 0) for m in metrics]).splitlines()
+    for line, golden in zip(printed[2:], table.splitlines()[2:4]):
+        assert line[:110] == golden[:110], (line, golden)
 
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])

@@ -275,28 +275,73 @@ NUMBER_OR_JUNK = st.one_of(WILD, st.none(), st.text(max_size=3), st.lists(WILD, 
                            st.booleans())
 
 
+#: Where a value goes: the error must name this field (and show the bad value).
+BUILDERS = {
+    'COM position_in_world': (3, lambda v: StartState(ComState(v), FootPose(np.zeros(3)),
+                                                      FootPose(np.zeros(3)))),
+    'COM velocity_in_world': (3, lambda v: ComState(np.array([0.0, 0.0, 0.26]), v)),
+    'foot position_in_world': (3, lambda v: FootPose(v, yaw=0.0)),
+    'foot yaw': (None, lambda v: FootPose(np.zeros(3), yaw=v)),
+    'goal landing_midpoint_in_world': (2, lambda v: HopGoal(v)),
+    'goal yaw': (None, lambda v: HopGoal(np.zeros(2), yaw=v)),
+    'goal ground_height': (None, lambda v: HopGoal(np.zeros(2), ground_height=v)),
+    'length': (None, lambda v: FootGeometry(length=v)),
+    'half_separation': (None, lambda v: FootGeometry(half_separation=v)),
+}
+
+#: (value, how the error shows it): never a finite number.
+BAD_SCALARS = st.one_of(
+    st.sampled_from([math.nan, math.inf, -math.inf, None]),
+    st.text(alphabet='xyz', min_size=1, max_size=3),
+    st.lists(floats(-1.0, 1.0), min_size=2, max_size=4))
+
+
+@st.composite
+def bad_vectors(draw, size: int) -> object:
+    """Never ``size`` finite numbers: wrong length, a NaN/inf entry, junk or a ragged list."""
+    kind = draw(st.sampled_from(['length', 'non-finite', 'junk', 'ragged']))
+    if kind == 'length':
+        return draw(st.lists(floats(-1.0, 1.0), max_size=5).filter(lambda v: len(v) != size))
+    if kind == 'non-finite':
+        values = draw(st.lists(floats(-1.0, 1.0), min_size=size, max_size=size))
+        values[draw(st.integers(0, size - 1))] = draw(st.sampled_from([math.nan, math.inf]))
+        return values
+    if kind == 'junk':
+        return draw(st.one_of(st.none(), st.text(alphabet='xyz', min_size=1, max_size=3)))
+    return [[0.0, 1.0], [2.0]][:size] + [0.0] * (size - 2)
+
+
 @settings(FUZZ, max_examples=400)
-@given(st.lists(NUMBER_OR_JUNK, min_size=1, max_size=4), st.integers(0, 6))
-def test_malformed_start_states_and_goals_raise_config_errors(values, where):
+@given(st.sampled_from(sorted(BUILDERS)), st.data())
+def test_malformed_start_states_and_goals_raise_config_errors(where, data):
+    size, build = BUILDERS[where]
+    if size is not None:
+        value = data.draw(bad_vectors(size))
+    elif where in ('length', 'half_separation'):   # also: a sole dimension must be > 0
+        value = data.draw(st.one_of(BAD_SCALARS, floats(-1.0, 0.0)))
+    else:
+        value = data.draw(BAD_SCALARS)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        with pytest.raises(ConfigError) as raised:
+            build(value)
+    message = str(raised.value)
+    assert where in message, message
+    assert repr(value) in message or str(value) in message, (value, message)
+
+
+@settings(FUZZ, max_examples=400)
+@given(st.lists(NUMBER_OR_JUNK, min_size=1, max_size=4), st.sampled_from(sorted(BUILDERS)))
+def test_junk_in_start_states_and_goals_builds_or_raises_a_config_error_naming_the_field(
+        values, where):
+    size, build = BUILDERS[where]
+    value = values if size is not None else values[0]
     with warnings.catch_warnings():
         warnings.simplefilter('error')
         try:
-            if where == 0:
-                StartState(ComState(values), FootPose(np.zeros(3)), FootPose(np.zeros(3)))
-            elif where == 1:
-                ComState(np.array([0.0, 0.0, 0.26]), values)
-            elif where == 2:
-                FootPose(values, yaw=0.0)
-            elif where == 3:
-                FootPose(np.zeros(3), yaw=values[0])
-            elif where == 4:
-                HopGoal(values)
-            elif where == 5:
-                HopGoal(np.zeros(2), yaw=values[0], ground_height=values[-1])
-            else:
-                FootGeometry(*values[:3])
-        except ConfigError as exn:
-            assert str(exn)
+            build(value)
+        except ConfigError as exn:   # anything else (TypeError, a warning) fails the test
+            assert where in str(exn) or 'above the ground' in str(exn), str(exn)
 
 
 def test_hop_sequences_chain_from_a_moving_end_state_or_raise_a_bcr_error():

@@ -1,4 +1,5 @@
-"""Physics check in MuJoCo: model consistency with pinocchio, two hops, a push, the ROS path."""
+"""Physics check in MuJoCo: model consistency with pinocchio, the 7-hop sim sequence, a push,
+the ROS path (two hops)."""
 
 import io
 import json
@@ -15,11 +16,17 @@ import pytest
 from bcr_hop_planner.planning.config import HopGoal
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.robot.model import default_robot
-from bcr_hop_planner.sim.closed_loop import (ClosedLoopSim, MAX_LANDING_ERROR, MAX_TILT_DEG,
-                                             PushSpec, demo_goals, format_table,
-                                             run_closed_loop)
+from bcr_hop_planner.sim.closed_loop import ClosedLoopSim, PushSpec, demo_goals, run_closed_loop
+from bcr_hop_planner.sim.monitor import (FALL_TILT_DEG, format_table, MAX_LANDING_ERROR,
+                                         MAX_TILT_DEG, MIN_FLIGHT_FRACTION)
 from bcr_hop_planner.sim.mujoco_model import SimConfig, SimModel, polygon_margin, \
     support_polygon
+
+#: Measured flight / planned flight, today: the docs report 0.111-0.125 s measured against
+#: 0.100 s planned (every sim run in this file lands in 0.119-0.125 s). The band is that range
+#: widened by 1 ms each side (the 3-decimal rounding of the table); it is a measurement, not a
+#: goal: bringing the flight to +-3 % of the plan is open work.
+FLIGHT_RATIO_BAND = (1.10, 1.26)
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -43,16 +50,19 @@ def _random_configuration(robot, rng):
 
 
 def _assert_hop_passes(hop):
-    assert hop.plan_error == ''
-    assert not hop.fell
-    assert hop.max_tilt_deg < MAX_TILT_DEG
-    assert not hop.non_sole_contact, hop.non_sole_geoms
-    # a real flight: no sole contact for at least half the planned flight, at most twice it
-    assert 0.5 * hop.flight_time_planned <= hop.flight_time_measured \
-        <= 2.0 * hop.flight_time_planned
-    assert hop.liftoff_time < hop.landing_time
-    assert hop.landing_error <= MAX_LANDING_ERROR
-    assert hop.failures() == []
+    """The acceptance criteria ``bcr-hop sim`` claims (sim/monitor.py), and today's flight."""
+    label = f'hop {hop.index} ({hop.name})'
+    assert hop.plan_error == '', label
+    assert not hop.fell, label
+    assert hop.max_tilt_deg < MAX_TILT_DEG < FALL_TILT_DEG, (label, hop.max_tilt_deg)
+    assert not hop.non_sole_contact, (label, hop.non_sole_geoms)
+    assert hop.flight_time_measured >= MIN_FLIGHT_FRACTION * hop.flight_time_planned, label
+    low, high = FLIGHT_RATIO_BAND
+    assert low * hop.flight_time_planned <= hop.flight_time_measured \
+        <= high * hop.flight_time_planned, (label, hop.flight_time_measured)
+    assert 0.0 <= hop.liftoff_time < hop.landing_time, label
+    assert hop.landing_error <= MAX_LANDING_ERROR, (label, hop.landing_error)
+    assert hop.failures() == [], label
 
 
 def test_mujoco_and_pinocchio_agree_on_mass_com_soles_and_trunk(robot, sim):
@@ -138,17 +148,20 @@ def test_sim_config_rejects_bad_values():
         run_closed_loop(demo_goals()[:1], pushes=[PushSpec(3)])
 
 
-def test_two_hops_in_simulation_meet_the_acceptance_criteria():
-    result = run_closed_loop(demo_goals()[:2])   # forward, then backward to the start
-    assert [hop.name for hop in result.hops] == ['forward', 'backward']
+def test_every_hop_of_the_sim_sequence_meets_the_acceptance_criteria():
+    # all 7 hop kinds of `bcr-hop sim --sequence sim --no-ros` (about 6 s of CPU)
+    goals = demo_goals()
+    result = run_closed_loop(goals)
+    assert [hop.name for hop in result.hops] == [name for name, _ in goals]
     for hop in result.hops:
         _assert_hop_passes(hop)
         assert hop.min_zmp_margin >= -1e-3   # CoP inside the support polygon (1 mm slack)
     assert result.passed and result.failures == ()
-    # the second hop was planned from the measured state (not the planned rest state)
-    assert np.linalg.norm(result.hops[1].start_com_velocity) > 0.0
+    # every later hop was planned from the measured state (not the planned rest state)
+    for hop in result.hops[1:]:
+        assert np.linalg.norm(hop.start_com_velocity) > 0.0, hop.name
     table = format_table(result.hops)
-    assert 'forward' in table and 'backward' in table
+    assert all(name in table for name, _ in goals)
 
 
 def test_a_push_before_a_hop_is_replanned_from_and_absorbed():

@@ -92,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the simulation; print the table or JSON; 0 if every hop passed."""
     if args.render:
         os.environ.setdefault('MUJOCO_GL', 'egl')
-    from bcr_hop_planner.sim.closed_loop import PushSpec, format_table
+    from bcr_hop_planner.sim.closed_loop import PushSpec
+    from bcr_hop_planner.sim.monitor import format_table
 
     goals = _goals(args)
     pushes = [PushSpec(len(goals) - 1, (0.0, 0.1, 0.0))] if args.push else []

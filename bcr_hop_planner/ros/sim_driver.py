@@ -17,7 +17,7 @@ all at once (the node chains them without stopping), or in two batches around a 
 
 Hop boundaries and the plan of each hop are read from the node's tick outputs (this driver
 wraps ``node.run_tick`` in-process); the measurements themselves come from the simulator only
-(:class:`bcr_hop_planner.sim.closed_loop.HopMonitor`).
+(:class:`bcr_hop_planner.sim.monitor.HopMonitor`).
 """
 
 from __future__ import annotations
