@@ -115,6 +115,51 @@ def test_flight_is_ballistic():
         assert not sample.left_in_contact and not sample.right_in_contact
 
 
+def reintegrated_landing_com(plan) -> np.ndarray:
+    """COM (x, y) at T from the plan's start state, integrated independently of the planner.
+
+    x'' = w^2(t) (x - x_zmp(t)) in support, w^2 = max(0, (z'' + g) / (z - z_ground)) from the
+    plan's sampled z(t), z''(t) and ZMP (the ground cannot pull), x'' = 0 in flight; scipy's
+    DOP853 (order 8, adaptive) with tight tolerances instead of the planner's fixed-step RKG,
+    one solve per phase so that no step straddles lift-off or landing.
+    """
+    from scipy.integrate import solve_ivp
+
+    p = plan.params
+    vertical = plan.vertical
+
+    def support(ground):
+        def rhs(t, y):
+            z, _, az = vertical.evaluate(t)
+            w2 = max(0.0, (az + p.gravity) / (z - ground))
+            zmp = plan.zmp_xy(t)
+            return [y[2], y[3], w2 * (y[0] - zmp[0]), w2 * (y[1] - zmp[1])]
+        return rhs
+
+    def flight(t, y):
+        return [y[2], y[3], 0.0, 0.0]
+
+    com = plan.start.com
+    y = np.r_[com.position_in_world[:2], com.velocity_in_world[:2]]
+    for rhs, t0, t1 in ((support(vertical.ground_takeoff), 0.0, p.T1), (flight, p.T1, p.T2),
+                        (support(vertical.ground_landing), p.T2, p.T)):
+        solution = solve_ivp(rhs, (t0, t1), y, method='DOP853', rtol=1e-11, atol=1e-13)
+        assert solution.success, solution.message
+        y = solution.y[:, -1]
+    return y[:2]
+
+
+def test_every_varied_goal_lands_within_2mm_by_an_independent_reintegration(varied_plans):
+    errors = {}
+    for scenario, plan in varied_plans:
+        desired = scenario.goal.landing_midpoint_in_world + scenario.goal.com_end_offset
+        errors[scenario.name] = float(np.linalg.norm(reintegrated_landing_com(plan) - desired))
+    assert len(errors) == len(VARIED) >= 20
+    worst = max(errors, key=errors.get)
+    # README: "25 varied goals ... all within 2 mm (worst 0.16 mm)"
+    assert errors[worst] < 0.002, (worst, errors)
+
+
 def test_executed_trajectory_solves_eq4_with_the_time_varying_w2():
     example = paper_example()
     plan = plan_hop(example.start, example.goal)
