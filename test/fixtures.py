@@ -1,4 +1,5 @@
-"""Named planner scenarios shared by the tests: the paper's example and 20+ varied goals."""
+"""Named planner scenarios shared by the tests (the paper's example, 20+ varied goals) and the
+documented whole-body figures of the paper example."""
 
 from __future__ import annotations
 
@@ -118,3 +119,24 @@ def talos_urdf_path() -> str:
         if str(file).endswith('talos_data/robots/talos_reduced.urdf'):
             return str(dist.locate_file(file))
     raise FileNotFoundError('talos_reduced.urdf not found in the example-robot-data wheel')
+
+
+# What `bcr-hop plan --example paper --wholebody` prints and the README states
+# (docs/readme_numbers.md, "whole-body check of the example"), to the digits it states:
+# ZMP error max / rms 30 / 9.9 mm, never outside the support, flight |L| 0.0021 kg m^2/s.
+# A figure stated to 2 significant digits is its rounding interval (9.9 mm: [9.85, 9.95] mm),
+# widened by PLATFORM_MARGIN = 1 %: the IK is deterministic here (the same digits on every
+# run), the margin covers other BLAS / pinocchio / OSQP builds changing the IK's last
+# iterations; it is far below the 5x / 10x slack these checks had.
+#: key -> (documented figure, half of its last stated digit), SI units.
+WHOLEBODY_DOCUMENTED = {'zmp_error_max': (30e-3, 0.5e-3), 'zmp_error_rms': (9.9e-3, 0.05e-3),
+                        'flight_angular_momentum_max': (0.0021, 0.00005)}
+PLATFORM_MARGIN = 0.01
+
+
+def assert_wholebody_documented(summary: dict, key: str) -> None:
+    """``summary[key]`` is the documented figure, to its stated digits + PLATFORM_MARGIN."""
+    value, half_digit = WHOLEBODY_DOCUMENTED[key]
+    low = (value - half_digit) * (1.0 - PLATFORM_MARGIN)
+    high = (value + half_digit) * (1.0 + PLATFORM_MARGIN)
+    assert low <= summary[key] <= high, (key, summary[key], (low, high))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+from fixtures import assert_wholebody_documented
 import pytest
 
 from bcr_hop_planner.cli.main import main
@@ -71,6 +72,8 @@ def test_wholebody_json_adds_the_inverse_dynamics_check_and_writes_its_figure(tm
     assert wholebody['com_tracking_error_max'] < 1e-3  # issue 3: COM within 1 mm
     assert wholebody['stance_foot_drift_max'] < 1e-4  # supporting feet within 0.1 mm
     assert wholebody['zmp_outside_support_s'] == 0.0
+    for key in ('zmp_error_max', 'zmp_error_rms', 'flight_angular_momentum_max'):
+        assert_wholebody_documented(wholebody, key)   # the README's figures
     assert figure.stat().st_size > 10_000
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from fixtures import assert_wholebody_documented
 import numpy as np
 import pytest
 
@@ -19,25 +20,6 @@ from bcr_hop_planner.robot.wholebody import (
 REQUIRED_KEYS = ('zmp_error_max', 'zmp_outside_support_s', 'flight_angular_momentum_max',
                  'com_tracking_error_max', 'stance_foot_drift_max', 'ik_tick_ms_median',
                  'ik_tick_ms_p99', 'trunk_pitch_range_rad', 'foot_slip_max')
-
-
-# What `bcr-hop plan --example paper --wholebody` prints and the README states
-# (docs/readme_numbers.md, "whole-body check of the example"), to the digits it states:
-# ZMP error max / rms 30 / 9.9 mm, never outside the support, flight |L| 0.0021 kg m^2/s.
-# A figure stated to 2 significant digits is its rounding interval (9.9 mm: [9.85, 9.95] mm),
-# widened by PLATFORM_MARGIN = 1 %: the IK is deterministic here (the same digits on every
-# run), the margin covers other BLAS / pinocchio / OSQP builds changing the IK's last
-# iterations; it is far below the 5x / 10x slack these checks had.
-DOCUMENTED = {'zmp_error_max': (30e-3, 0.5e-3), 'zmp_error_rms': (9.9e-3, 0.05e-3),
-              'flight_angular_momentum_max': (0.0021, 0.00005)}
-PLATFORM_MARGIN = 0.01
-
-
-def assert_documented(summary: dict, key: str) -> None:
-    value, half_digit = DOCUMENTED[key]
-    low = (value - half_digit) * (1.0 - PLATFORM_MARGIN)
-    high = (value + half_digit) * (1.0 + PLATFORM_MARGIN)
-    assert low <= summary[key] <= high, (key, summary[key], (low, high))
 
 
 @pytest.fixture(scope='module')
@@ -87,7 +69,7 @@ def test_paper_example_tracking_bounds(summary):
 
 def test_paper_example_flight_angular_momentum_is_small(summary, trace):
     # Scale: m l^2 x 1 rad/s = 7.5 * 0.54^2 ~ 2.2 kg m^2/s; in support L reaches ~0.1.
-    assert_documented(summary, 'flight_angular_momentum_max')
+    assert_wholebody_documented(summary, 'flight_angular_momentum_max')
     support = trace.left_in_contact | trace.right_in_contact
     assert summary['flight_angular_momentum_max'] < np.linalg.norm(
         trace.angular_momentum[support], axis=1).max()
@@ -105,8 +87,8 @@ def test_paper_example_inverse_dynamics_zmp_follows_the_plan_mostly(summary, tra
     error = np.linalg.norm(trace.zmp_wholebody[ticks, :2] - trace.zmp_planned[ticks, :2], axis=1)
     assert np.median(error) < 0.02
     assert summary['zmp_outside_support_s'] == 0.0     # "never outside the support"
-    assert_documented(summary, 'zmp_error_max')
-    assert_documented(summary, 'zmp_error_rms')
+    assert_wholebody_documented(summary, 'zmp_error_max')
+    assert_wholebody_documented(summary, 'zmp_error_rms')
 
 
 def test_flight_ticks_have_no_zmp_and_no_contact_force(trace):
