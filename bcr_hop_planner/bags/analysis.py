@@ -24,6 +24,7 @@ import numpy as np
 
 from bcr_hop_planner.bags.bag import Bag, CUSTOM_PARAMETERS, flat_parameters
 from bcr_hop_planner.planning.config import FootGeometry, HopParams
+from bcr_hop_planner.planning.feet import convex_hull
 from bcr_hop_planner.exceptions import BagError
 
 NS_PER_S = 1_000_000_000
@@ -330,26 +331,6 @@ def sole_corners(center: np.ndarray, yaw: float, feet: FootGeometry) -> np.ndarr
     c, s = math.cos(yaw), math.sin(yaw)
     half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * [feet.length / 2, feet.width / 2]
     return center[:2] + half @ np.array([[c, s], [-s, c]])
-
-
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Return the CCW convex hull of 2-D points (monotone chain)."""
-    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-    lower, upper = [], []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
 
 
 @dataclass(frozen=True)

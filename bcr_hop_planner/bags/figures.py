@@ -97,35 +97,51 @@ def vertical_acceleration(series: Series) -> np.ndarray:
     return acc
 
 
-def plot_vertical_acceleration(series: Series, path: Path) -> Path:
-    """Vertical COM acceleration (finite differences of the plan) against time, with -g."""
+def _time_plot(series: Series, path: Path, draw, ylabel: str, title: str) -> Path:
+    """One axis against time, flight shaded: ``draw(axis)`` adds the curves."""
     figure, axes = _figure(1, height=3.5)
     axis = axes[0, 0]
     _shade_flight(axis, series)
-    axis.plot(series.t, vertical_acceleration(series), label="z'' (plan, finite diff.)", lw=1.2)
-    axis.axhline(-series.params.gravity, color='k', ls='--', lw=0.8, label='-g')
-    axis.set_ylabel("z'' [m/s^2]")
+    draw(axis)
+    axis.set_ylabel(ylabel)
     axis.set_xlabel('time [s]')
     axis.grid(True, alpha=0.3)
     axis.legend(loc='best', fontsize=8)
-    axis.set_title("Vertical COM acceleration (z'' + g >= 0: the feet never pull)")
+    axis.set_title(title)
     figure.savefig(path)
     return path
+
+
+def plot_vertical_acceleration(series: Series, path: Path) -> Path:
+    """Vertical COM acceleration (finite differences of the plan) against time, with -g."""
+    def draw(axis) -> None:
+        axis.plot(series.t, vertical_acceleration(series), label="z'' (plan, finite diff.)",
+                  lw=1.2)
+        axis.axhline(-series.params.gravity, color='k', ls='--', lw=0.8, label='-g')
+    return _time_plot(series, path, draw, "z'' [m/s^2]",
+                      "Vertical COM acceleration (z'' + g >= 0: the feet never pull)")
 
 
 def plot_trunk_pitch(series: Series, path: Path) -> Path:
     """Trunk pitch against time."""
-    figure, axes = _figure(1, height=3.5)
-    axis = axes[0, 0]
-    _shade_flight(axis, series)
-    axis.plot(series.t, np.degrees(series.trunk_pitch), lw=1.2, label='trunk pitch')
-    axis.set_ylabel('pitch [deg]')
-    axis.set_xlabel('time [s]')
+    def draw(axis) -> None:
+        axis.plot(series.t, np.degrees(series.trunk_pitch), lw=1.2, label='trunk pitch')
+    return _time_plot(series, path, draw, 'pitch [deg]', 'Trunk pitch (IK)')
+
+
+def _top_view_paths(axis, series: Series, title: str) -> None:
+    """The planned ZMP and COM paths in the x-y plane, equal axes, labels and title."""
+    axis.plot(series.zmp_reference[:, 0], series.zmp_reference[:, 1], '.', ms=1.5,
+              color='tab:orange', label='ZMP (plan)')
+    axis.plot(series.com_reference[:, 0], series.com_reference[:, 1], lw=1.2,
+              color='tab:blue', label='COM (plan)')
+    axis.set_aspect('equal', adjustable='datalim')
+    axis.autoscale_view()
+    axis.set_xlabel('x [m]')
+    axis.set_ylabel('y [m]')
     axis.grid(True, alpha=0.3)
     axis.legend(loc='best', fontsize=8)
-    axis.set_title('Trunk pitch (IK)')
-    figure.savefig(path)
-    return path
+    axis.set_title(title)
 
 
 def plot_top_view(series: Series, path: Path) -> Path:
@@ -155,17 +171,7 @@ def plot_top_view(series: Series, path: Path) -> Path:
                                        alpha=0.25, fc=colour, ec=colour,
                                        label='sole (IK) at landing' if first else None))
                 first = False
-    axis.plot(series.zmp_reference[:, 0], series.zmp_reference[:, 1], '.', ms=1.5,
-              color='tab:orange', label='ZMP (plan)')
-    axis.plot(series.com_reference[:, 0], series.com_reference[:, 1], lw=1.2,
-              color='tab:blue', label='COM (plan)')
-    axis.set_aspect('equal', adjustable='datalim')
-    axis.autoscale_view()
-    axis.set_xlabel('x [m]')
-    axis.set_ylabel('y [m]')
-    axis.grid(True, alpha=0.3)
-    axis.legend(loc='best', fontsize=8)
-    axis.set_title('Top view: footprints and ZMP path')
+    _top_view_paths(axis, series, 'Top view: footprints and ZMP path')
     figure.savefig(path)
     return path
 
@@ -209,17 +215,7 @@ def plot_overview(series: Series, path: Path) -> Path:
                                       (series.right_sole, series.right_sole_yaw, 'tab:red')):
                 top.add_patch(Polygon(sole_corners(sole[k], yaw[k], series.feet), closed=True,
                                       alpha=0.2, fc=colour, ec=colour))
-    top.plot(series.zmp_reference[:, 0], series.zmp_reference[:, 1], '.', ms=1.5,
-             color='tab:orange', label='ZMP (plan)')
-    top.plot(series.com_reference[:, 0], series.com_reference[:, 1], lw=1.2, color='tab:blue',
-             label='COM (plan)')
-    top.set_aspect('equal', adjustable='datalim')
-    top.autoscale_view()
-    top.set_xlabel('x [m]')
-    top.set_ylabel('y [m]')
-    top.grid(True, alpha=0.3)
-    top.legend(loc='best', fontsize=8)
-    top.set_title('Top view: footprints at each landing, ZMP path')
+    _top_view_paths(top, series, 'Top view: footprints at each landing, ZMP path')
     figure.savefig(path)
     return path
 
