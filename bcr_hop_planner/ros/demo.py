@@ -565,8 +565,7 @@ def _analyse(out_dir: Path, bag_path: Path, settings: DemoSettings, state: Mappi
              code: int) -> DemoResult:
     import numpy as np
 
-    from bcr_hop_planner.bags import analysis as plots
-    from bcr_hop_planner.bags import figures
+    from bcr_hop_planner.bags import analysis as plots, figures
     from bcr_hop_planner.robot.model import default_robot, load_robot
 
     bag = read_bag(bag_path)
