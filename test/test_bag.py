@@ -20,7 +20,6 @@ from bcr_hop_planner.bags.bag import (
     BagMessage,
     BagWriter,
     CLOCK_TOPIC,
-    compare_bags,
     copy_bag,
     decode,
     flat_parameters,
@@ -31,6 +30,7 @@ from bcr_hop_planner.bags.bag import (
     stamp_ns,
     TopicSpec,
 )
+from bcr_hop_planner.bags.compare import compare_bags, message_deviation
 from bcr_hop_planner.exceptions import BagError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -220,7 +220,6 @@ def test_a_missing_message_or_a_changed_string_is_an_infinite_deviation(tmp_path
 
 
 def test_nan_equals_nan_but_not_a_number(tmp_path):
-    from bcr_hop_planner.bags.bag import message_deviation
     T = _store().types
     header = T['std_msgs/msg/Header'](T['builtin_interfaces/msg/Time'](1, 0), 'world')
 
@@ -282,7 +281,8 @@ def test_bag_and_plots_import_no_ros():
                 if top == 'rclpy' or top.endswith('_msgs'):
                     raise ImportError(name)
         sys.meta_path.insert(0, Blocker())
-        import bcr_hop_planner.bags.bag, bcr_hop_planner.bags.plots
+        import bcr_hop_planner.bags.bag, bcr_hop_planner.bags.analysis
+        import bcr_hop_planner.bags.compare, bcr_hop_planner.bags.figures
         bag = bcr_hop_planner.bags.bag.read_bag(sys.argv[1])
         print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy')))
     """)

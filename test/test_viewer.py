@@ -10,7 +10,8 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from bcr_hop_planner.bags.bag import compare_bags, read_bag
+from bcr_hop_planner.bags.bag import read_bag
+from bcr_hop_planner.bags.compare import compare_bags
 from bcr_hop_planner.bags.viewer import add_viewer_topics
 from bcr_hop_planner.robot.model import default_robot
 

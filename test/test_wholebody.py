@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from fixtures import assert_wholebody_documented
 import numpy as np
 import pytest
 
@@ -68,7 +69,7 @@ def test_paper_example_tracking_bounds(summary):
 
 def test_paper_example_flight_angular_momentum_is_small(summary, trace):
     # Scale: m l^2 x 1 rad/s = 7.5 * 0.54^2 ~ 2.2 kg m^2/s; in support L reaches ~0.1.
-    assert summary['flight_angular_momentum_max'] < 0.02
+    assert_wholebody_documented(summary, 'flight_angular_momentum_max')
     support = trace.left_in_contact | trace.right_in_contact
     assert summary['flight_angular_momentum_max'] < np.linalg.norm(
         trace.angular_momentum[support], axis=1).max()
@@ -85,8 +86,9 @@ def test_paper_example_inverse_dynamics_zmp_follows_the_plan_mostly(summary, tra
     ticks = interior_support_ticks(trace, margin=10)
     error = np.linalg.norm(trace.zmp_wholebody[ticks, :2] - trace.zmp_planned[ticks, :2], axis=1)
     assert np.median(error) < 0.02
-    assert summary['zmp_outside_support_s'] <= 0.03
-    assert summary['zmp_error_rms'] < 0.05
+    assert summary['zmp_outside_support_s'] == 0.0     # "never outside the support"
+    assert_wholebody_documented(summary, 'zmp_error_max')
+    assert_wholebody_documented(summary, 'zmp_error_rms')
 
 
 def test_flight_ticks_have_no_zmp_and_no_contact_force(trace):

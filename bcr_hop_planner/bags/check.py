@@ -35,7 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from bcr_hop_planner.bags.bag import Bag
-from bcr_hop_planner.bags.plots import (
+from bcr_hop_planner.bags.analysis import (
     convex_hull, hop_spans, NS_PER_S, polygon_margin, recorded_parameters, roll_pitch_yaw,
     series_from_bag, sole_corners)
 from bcr_hop_planner.exceptions import BagError

@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     """Check the bag; print the table (or JSON); return 0 on pass, 1 on a failed threshold."""
     from bcr_hop_planner.bags.bag import read_bag
     from bcr_hop_planner.bags.check import check_motion, motion_from_bag
-    from bcr_hop_planner.bags.plots import recorded_parameters
+    from bcr_hop_planner.bags.analysis import recorded_parameters
     from bcr_hop_planner.robot.model import default_robot, load_robot
     bag = read_bag(args.bag)
     urdf = args.urdf or str(recorded_parameters(bag).get('urdf_path', '') or '')
