@@ -36,13 +36,16 @@ from typing import Any, Optional
 
 import numpy as np
 
-from bcr_hop_planner.exceptions import ConfigError, InfeasibleGoal
+from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.planning.config import ComState, StartState
 from bcr_hop_planner.planning.horizontal import polygon_halfplanes
 from bcr_hop_planner.planning.sample import PlanSample, sole_transform
-from bcr_hop_planner.planning.vertical import plan_landing_vertical, poly_eval
+from bcr_hop_planner.planning.vertical import plan_landing_vertical, poly_eval, poly_grid
 
 STEPS = 200  # RK4 steps over the landing support
+#: Landing support durations tried, as multiples of T - T2, until the soles need not limit the
+#: ZMP (a longer support brakes the same velocity with a smaller ZMP excursion).
+SUPPORT_STRETCHES = (1.0, 1.25, 1.5)
 MAX_TOUCHDOWN_POSITION_ERROR_M = 0.05  # a measured COM farther than this from the plan: refused
 
 
@@ -84,22 +87,26 @@ class LandingReplan:
     Attributes:
         original: The plan that was in flight.
         t_touchdown: Hop time of the measured touchdown [s].
-        duration: New end of the hop, ``t_touchdown + (T - T2)`` [s].
+        duration: New end of the hop, ``t_touchdown + stretch (T - T2)`` [s].
+        stretch: The landing support lasts ``stretch`` times the planned one.
         params, start, goal, feet, end_feet: Those of the original plan.
         ground_height: Ground height under the landing feet [m].
         end_state: COM state at ``duration``.
         end_start_state: ``StartState(end_state, *end_feet)``.
         zmp_end_in_world: The relaxed end ZMP target ``(xZT, yZT)`` [m].
         end_error_m: Distance of the end COM (x, y) from the original plan's end [m].
+        zmp_limited: Whether the soles limited the ZMP, so that the landing ends
+            ``end_error_m`` away from the planned end instead of on it.
         min_fz_margin: min of ``z'' + g`` over the new landing support [m/s^2].
     """
 
     def __init__(self, original: Any, t_touchdown: float, com: ComState,
-                 ground_height: float) -> None:
+                 ground_height: float, stretch: float = 1.0) -> None:
         """Plan the new landing (use :func:`replan_landing`, which validates the inputs)."""
         p = original.params
         g = p.gravity
-        h = p.T - p.T2
+        h = (p.T - p.T2) * stretch
+        self.stretch = float(stretch)
         self.original = original
         self.params, self.start, self.goal, self.feet = (original.params, original.start,
                                                          original.goal, original.feet)
@@ -155,13 +162,9 @@ class LandingReplan:
         self.end_state = ComState(np.array(end[0]), np.array(end[1]), np.array(end[2]))
         self.end_start_state = StartState(self.end_state, *self.end_feet)
         self.end_error_m = float(np.linalg.norm(np.array(end[0][:2]) - target_pos))
-        if self.end_error_m > p.end_tolerance:
-            raise InfeasibleGoal(
-                f'the landing replanned from the touchdown at t={self.t_touchdown:.4f} s (COM '
-                f'{pos.round(4).tolist()}, velocity {vel.round(3).tolist()}) ends '
-                f'{self.end_error_m:.4f} m from the planned end; more than end_tolerance='
-                f'{p.end_tolerance} m: the ZMP would have to leave the landing soles',
-                condition='landing_replan', amount=self.end_error_m - p.end_tolerance)
+        #: The ZMP needed to end on the planned end would leave the soles: the landing keeps
+        #: the ZMP on the sole edge (the safe choice) and ends ``end_error_m`` away.
+        self.zmp_limited = bool(np.any(d != d_exact))
 
     def _vertical(self, s: float) -> tuple[float, float, float]:
         return poly_eval(self._coeffs, min(max(s, 0.0), self.duration - self.t_touchdown))
@@ -174,30 +177,42 @@ class LandingReplan:
                    step: float) -> np.ndarray:
         """RK4 of x'' = w^2(s) (x - xZ(s)), xZ = zmp0 + d (1 - exp(-beta wT s)), columnwise.
 
-        ``x0``, ``v0``, ``zmp0`` and ``d`` are arrays of one shape (one column per axis and
-        case); w^2 and the ZMP are tabulated at the RK4 half steps once.
+        ``x0``, ``v0``, ``zmp0`` and ``d`` have one entry per column (axis and case). The ODE is
+        linear, so each RK4 step is an affine map ``y -> A_n y + c_n`` of ``y = (x, v)``; the
+        maps are built for all steps at once from w^2 and the ZMP at the half steps, then
+        applied in turn. Returns (STEPS + 1, 2, columns): x and v at every grid point.
         """
         p = self.params
         rate = p.beta * math.sqrt(p.gravity / p.zT)
         half = np.arange(2 * STEPS + 1) * (0.5 * step)
-        w2 = np.array([self._w2(s) for s in half])
-        ramp = 1.0 - np.exp(-rate * half)
-        rows = np.zeros((STEPS + 1, 2) + np.shape(x0))
-        x, v = np.array(x0, dtype=float), np.array(v0, dtype=float)
-        rows[0] = x, v
+        z = poly_grid(np.array(self._coeffs), half, 0)
+        az = poly_grid(np.array(self._coeffs), half, 2)
+        w2 = np.maximum((az + p.gravity) / (z - self.ground_height), 0.0)
+        zmp = zmp0[None, :] + d[None, :] * (1.0 - np.exp(-rate * half))[:, None]
+        m = np.zeros((2 * STEPS + 1, 2, 2))
+        m[:, 0, 1] = 1.0
+        m[:, 1, 0] = w2
+        f = np.zeros((2 * STEPS + 1, 2, len(d)))
+        f[:, 1, :] = -w2[:, None] * zmp
+        m0, mh, m1 = m[0:-1:2], m[1::2], m[2::2]
+        f0, fh, f1 = f[0:-1:2], f[1::2], f[2::2]
+        eye = np.eye(2)
+        p1 = m0
+        p2 = mh @ (eye + 0.5 * step * p1)
+        p3 = mh @ (eye + 0.5 * step * p2)
+        p4 = m1 @ (eye + step * p3)
+        a_maps = eye + step / 6.0 * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
+        q1 = f0
+        q2 = mh @ (0.5 * step * q1) + fh
+        q3 = mh @ (0.5 * step * q2) + fh
+        q4 = m1 @ (step * q3) + f1
+        c_maps = step / 6.0 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+        rows = np.zeros((STEPS + 1, 2, len(d)))
+        y = np.array([x0, v0], dtype=float)
+        rows[0] = y
         for n in range(STEPS):
-            i = 2 * n
-            z0, z1, z2 = zmp0 + d * ramp[i], zmp0 + d * ramp[i + 1], zmp0 + d * ramp[i + 2]
-            k1x, k1v = v, w2[i] * (x - z0)
-            k2x = v + 0.5 * step * k1v
-            k2v = w2[i + 1] * (x + 0.5 * step * k1x - z1)
-            k3x = v + 0.5 * step * k2v
-            k3v = w2[i + 1] * (x + 0.5 * step * k2x - z1)
-            k4x = v + step * k3v
-            k4v = w2[i + 2] * (x + step * k3x - z2)
-            x = x + step / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
-            v = v + step / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-            rows[n + 1] = x, v
+            y = a_maps[n] @ y + c_maps[n]
+            rows[n + 1] = y
         return rows
 
     def zmp_xy(self, t: float) -> np.ndarray:
@@ -235,7 +250,8 @@ class LandingReplan:
             return self.original.sample(t)
         p = self.params
         # trunk yaw and task weights as in the original landing phase, by time since touchdown
-        reference = self.original.sample(min(p.T2 + (t - self.t_touchdown), p.T + 1e-9))
+        reference = self.original.sample(min(p.T2 + (t - self.t_touchdown) / self.stretch,
+                                             p.T))
         left, right = self._transforms
         if t > self.duration:
             pos = self.end_state.position_in_world
@@ -261,13 +277,13 @@ def replan_landing(plan: Any, t_touchdown: float, com: ComState,
         ground_height: Ground height under the landing feet [m] (default: the goal's).
 
     Returns:
-        The hop with its new landing support.
+        The hop with its new landing support: the first of :data:`SUPPORT_STRETCHES` whose
+        ZMP the soles need not limit, else the one that ends closest to the planned end.
 
     Raises:
         ConfigError: Not a state in flight (t outside (T1, T), non-finite numbers, a COM more
             than ``MAX_TOUCHDOWN_POSITION_ERROR_M`` from the plan or below the ground).
-        InfeasibleGoal: No landing keeps the feet from pulling and the ZMP inside the soles
-            while ending within ``end_tolerance`` of the planned end.
+        InfeasibleGoal: No vertical profile of the landing keeps the feet from pulling.
     """
     p = plan.params
     t = float(t_touchdown)
@@ -290,7 +306,14 @@ def replan_landing(plan: Any, t_touchdown: float, com: ComState,
     if com.position_in_world[2] - ground <= 0.0:
         raise ConfigError(f'the touchdown COM height {com.position_in_world[2]} m is not above '
                           f'the ground ({ground} m)')
-    return LandingReplan(plan, t, com, ground)
+    best = None
+    for stretch in SUPPORT_STRETCHES:
+        replan = LandingReplan(plan, t, com, ground, stretch)
+        if not replan.zmp_limited:
+            return replan
+        if best is None or replan.end_error_m < best.end_error_m:
+            best = replan
+    return best
 
 
 def flight_sample(plan: Any, t: float) -> PlanSample:
