@@ -420,7 +420,23 @@ PARAMS_FILE_HEADER = """\
 
 if __name__ == '__main__':
     import sys
-    if sys.argv[1:] == ['--table']:  # the README's parameter table
+    if sys.argv[1:] == ['--table']:  # the parameter table alone
+        print(parameter_table_markdown())
+    elif sys.argv[1:] == ['--markdown']:  # docs/parameters.md (test/test_readme.py compares)
+        print('# planner_node parameters\n\n'
+              '<!-- Generated: python -m bcr_hop_planner.ros.params --markdown'
+              ' > docs/parameters.md -->\n\n'
+              'Every parameter the node declares, from the specs in'
+              ' `bcr_hop_planner/ros/params.py`\n'
+              '(the `hop.*` ones from `HopParams`, `feet.*` from `FootGeometry`, `ik.*` from'
+              ' `IkWeights`).\n'
+              '`config/planner.yaml` sets each one to its default'
+              ' (`python -m bcr_hop_planner.ros.params` writes it).\n'
+              '"changeable": `yes` at run time (`ros2 param set`), `next hop` at run time from'
+              ' the next hop on,\n'
+              '`restart` read-only (a change needs a restart).'
+              ' A change is validated as a whole: one that\n'
+              'breaks `T1 < T2 < T` is refused with the reason.\n')
         print(parameter_table_markdown())
     else:
         print(PARAMS_FILE_HEADER + params_yaml('/**'), end='')
