@@ -161,7 +161,7 @@ def test_the_parameter_table_has_one_row_per_parameter():
 
 
 def test_the_readme_parameter_table_is_the_generated_one():
-    with open(os.path.join(ROOT, 'docs', 'readme_node.md'), encoding='utf-8') as stream:
+    with open(os.path.join(ROOT, 'docs', 'parameters.md'), encoding='utf-8') as stream:
         readme = stream.read()
     assert ros_params.parameter_table_markdown() in readme, (
         'regenerate it: python -m bcr_hop_planner.ros.params --table')

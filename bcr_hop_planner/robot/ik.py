@@ -92,7 +92,7 @@ class IkWeights:
     trunk / angular-momentum multipliers (0.03, 3) balance eq. 24 against eq. 25: a trunk
     rotation of 1 rad changes ``J_A dtheta / (m l^2)`` by only ~(rho/l)^2 ~ 0.03 (rho: radius of
     gyration), so with (1, 1) the trunk task overrides the momentum task until w_W0 < 0.03 and
-    L jumps at lift-off and landing (see docs/readme_ik.md for the sweep).
+    L jumps at lift-off and landing (see docs/ik.md for the sweep).
     """
 
     com: float = 10.0
