@@ -44,11 +44,15 @@ golden: install
 	rm -rf test/data/golden/demo_bag && cp -r /tmp/bcr_golden/bag test/data/golden/demo_bag
 	cp /tmp/bcr_golden/table.txt test/data/golden/table.txt
 
-readme:
-	$(PYTHON) tools/build_readme.py
+# Rewrite the README's measured rows from the commands they name (README.md is hand-written
+# otherwise) and docs/parameters.md. `make readme SIM=1` also re-runs `bcr-hop sim --push
+# --json` into docs/data/sim_push.json.
+readme: install
+	$(BIN)/python tools/build_readme.py $(if $(SIM),--sim)
+	$(BIN)/python -m bcr_hop_planner.ros.params --markdown > docs/parameters.md
 
 lint: install
-	$(BIN)/ruff check bcr_hop_planner test benchmarks
+	$(BIN)/ruff check bcr_hop_planner test benchmarks scripts tools
 
 clean:
 	rm -rf build install log *.egg-info .pytest_cache

@@ -89,7 +89,7 @@ def plan_rows() -> list[str]:
         f'| same, `default` mode: end error after RKG / after the landing correction '
         f'| {_mm(abs(_key(default, "end_error_rkg", "default")), 2)} / {corrected_text} '
         f'| <= 2 mm (`hop.end_tolerance`) | {command} |',
-        f'| min of z\'\' + g over both support phases, `paper` / `default` '
+        f"| min of z'' + g over both support phases, `paper` / `default` "
         f'| {_key(paper, "min_fz_margin", "paper"):.1f} / '
         f'{_key(default, "min_fz_margin", "default"):.1f} m/s^2 (default: '
         f'{_key(default, "min_fz_away", "default"):.1f} away from lift-off and landing) '
