@@ -276,3 +276,16 @@ def test_a_python_block_that_fails_makes_the_block_test_fail(tmp_path):
     start = time.monotonic()
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, timeout=60)
     assert result.returncode != 0 and time.monotonic() - start < 60
+
+
+def test_every_test_the_docs_name_exists():
+    named = 0
+    for path in PAGES:
+        for module, function, elided in re.findall(r'(test_\w+\.py)::(test_\w+)(\.\.\.)?',
+                                                   read(path)):
+            source = read(ROOT / 'test' / module)   # 'test_name_...' abbreviates a name
+            rest = r'\w*' if elided else ''
+            assert re.search(rf'^def {function}{rest}\(', source, re.MULTILINE), \
+                f'{path.name}: {module}::{function}'
+            named += 1
+    assert named > 10
