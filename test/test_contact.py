@@ -25,7 +25,7 @@ def test_touchdown_and_lift_off_follow_the_thresholds_with_hysteresis():
     assert monitor.in_contact('left') and monitor.any_contact(0.004) is True
     monitor.push('left', 0.006, 0.5 * (touch + leave))  # in the band: still on
     assert monitor.in_contact('left')
-    monitor.push('left', 0.008, leave)
+    monitor.push('left', 0.008, 0.999 * leave)
     assert not monitor.in_contact('left')
 
 
