@@ -486,6 +486,39 @@ class SimModel:
         return ContactSummary(forces[left_id], forces[right_id], cop, tuple(sorted(others)))
 
 
+    def sole_wrenches(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The floor's wrench on each sole, in its sole frame: what a sole F/T sensor measures.
+
+        Sums every floor contact of the sole box: force (x, y, z) [N] and moment about the
+        bottom-face centre (x, y, z) [N m], in the axes of the sole (z up, x forward). ``Fz`` is
+        the normal force, positive when the floor pushes.
+
+        Returns:
+            (left, right) arrays of 6: force then moment.
+        """
+        out = {geom_id: np.zeros(6) for geom_id in self.sole_geom_ids}
+        local = np.zeros(6)
+        for index in range(data.ncon):
+            contact = data.contact[index]
+            geoms = (int(contact.geom1), int(contact.geom2))
+            if self.floor_geom_id not in geoms:
+                continue
+            sole = geoms[1] if geoms[0] == self.floor_geom_id else geoms[0]
+            if sole not in out:
+                continue
+            mujoco.mj_contactForce(self.model, data, index, local)
+            frame = contact.frame.reshape(3, 3)  # rows: normal (geom1 -> geom2), tangents
+            sign = 1.0 if geoms[1] == sole else -1.0  # on geom2 along the normal
+            force = sign * frame.T @ local[:3]
+            torque = sign * frame.T @ local[3:]
+            rotation = data.geom_xmat[sole].reshape(3, 3)
+            centre = data.geom_xpos[sole] - rotation[:, 2] * 0.5 * self.config.sole_thickness
+            moment = np.cross(contact.pos - centre, force) + torque
+            out[sole] += np.concatenate([rotation.T @ force, rotation.T @ moment])
+        left_id, right_id = self.sole_geom_ids
+        return out[left_id], out[right_id]
+
+
 def support_polygon(points: np.ndarray) -> np.ndarray:
     """Convex hull (counter-clockwise) of 2-D points (monotone chain)."""
     pts = sorted({(float(x), float(y)) for x, y in np.asarray(points)})
