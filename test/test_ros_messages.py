@@ -210,3 +210,13 @@ def test_raw_markers_match_the_message_path_on_every_kind_of_tick():
         args = (stamp, com, zmp, shape, 0.0, None if key is None else paths, key)
         raw = raw_builder.build_raw(*args)
         assert same(raw, msg_builder.build(*args)), f'tick {tick}'
+
+
+def test_a_sole_wrench_gives_its_normal_force_and_refuses_other_frames_and_nan():
+    msg = rm.wrench_stamped(1_500_000_000, 'l_sole', (1.0, -2.0, 36.7, 0.1, -0.2, 0.0))
+    assert rm.sole_force_from_wrench(msg, 'l_sole') == (36.7, 1_500_000_000)
+    with pytest.raises(ConfigError, match="sole frame 'l_sole'"):
+        rm.sole_force_from_wrench(rm.wrench_stamped(0, 'world', (0, 0, 1, 0, 0, 0)), 'l_sole')
+    for bad in ((0, 0, float('nan'), 0, 0, 0), (0, 0, 1, float('inf'), 0, 0)):
+        with pytest.raises(ConfigError, match='finite'):
+            rm.sole_force_from_wrench(rm.wrench_stamped(0, 'l_sole', bad), 'l_sole')

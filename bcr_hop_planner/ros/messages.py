@@ -17,7 +17,8 @@ from typing import Mapping, Optional, Sequence
 
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped
+from geometry_msgs.msg import (
+    Point, PointStamped, Pose, PoseArray, PoseStamped, WrenchStamped)
 from nav_msgs.msg import Odometry
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -342,6 +343,32 @@ def com_state_from_odometry(msg: Odometry, world_frame: str) -> tuple[ComState, 
     position = _finite3('com_state position', p.x, p.y, p.z)
     velocity = _finite3('com_state velocity', v.x, v.y, v.z)
     return ComState(position, velocity), ns_from_time(msg.header.stamp)
+
+
+def sole_force_from_wrench(msg: WrenchStamped, sole_frame: str) -> tuple[float, int]:
+    """Return (normal force Fz [N], stamp [ns]) of a sole force-torque measurement.
+
+    The wrench must be in the sole frame (z up, normal to the sole), the frame a ros2_control
+    force-torque sensor broadcaster publishes for a sole sensor.
+
+    Raises:
+        ConfigError: Another frame, or a force or torque that is not finite.
+    """
+    if msg.header.frame_id.lstrip('/') != sole_frame.lstrip('/'):
+        raise ConfigError(f'a foot wrench must be in its sole frame {sole_frame!r}, got '
+                          f'frame_id={msg.header.frame_id!r}')
+    f, m = msg.wrench.force, msg.wrench.torque
+    force = _finite3(f'{sole_frame} wrench force', f.x, f.y, f.z)
+    _finite3(f'{sole_frame} wrench torque', m.x, m.y, m.z)
+    return float(force[2]), ns_from_time(msg.header.stamp)
+
+
+def wrench_stamped(stamp_ns: int, frame_id: str, wrench: Sequence[float]) -> WrenchStamped:
+    """A WrenchStamped from (fx, fy, fz, mx, my, mz) [N, N m]."""
+    msg = WrenchStamped(header=header(stamp_ns, frame_id))
+    f, m = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z, m.x, m.y, m.z = (float(value) for value in wrench)
+    return msg
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
