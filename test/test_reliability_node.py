@@ -371,7 +371,7 @@ def test_cancel_called_again_and_again_idle_or_hopping_keeps_the_node_consistent
 # ------------------------------------------------------------------ inputs in the future
 def test_inputs_stamped_ahead_are_bounded_and_counted(run):
     """Goals stamped 5 s ahead count against the queue; pending COM estimates are bounded."""
-    from bcr_hop_planner.control.controller import MAX_PENDING_ESTIMATES
+    from bcr_hop_planner.control.intake import MAX_PENDING_ESTIMATES
     ahead_ns = run.now_ns + 5 * 1_000_000_000
     for _ in range(200):
         run.send(run.goal, goal_msg(0.03, stamp_ns=ahead_ns), 'hop_goal')

@@ -1,7 +1,7 @@
 """The lookahead in a process of its own: the IK of the coming ticks computed on another core.
 
 :meth:`HopController.lookahead_request` names the ticks whose tracking (IK and output
-limiter) is already determined; :func:`~bcr_hop_planner.control.controller.compute_lookahead`
+limiter) is already determined; :func:`~bcr_hop_planner.control.lookahead_chain.compute_lookahead`
 computes it. In one Python process that computation would compete with the ticks for the GIL, so
 :class:`LookaheadProcess` runs it in a child Python process (``python -m
 bcr_hop_planner.control.lookahead``, talking over a socket pair): the child rebuilds the robot from
@@ -33,8 +33,9 @@ from typing import Any, Optional
 
 import numpy as np
 
-from bcr_hop_planner.control.controller import (_Tracked, compute_lookahead, LookaheadRequest,
-                                        LookaheadSegment)
+from bcr_hop_planner.control.lookahead_chain import (compute_lookahead, LookaheadRequest,
+                                                     LookaheadSegment)
+from bcr_hop_planner.control.tracking import TrackedTick
 from bcr_hop_planner.exceptions import BcrError
 
 STALL_S = 1.0  # a request unanswered this long: the child is 'stalled' [s]
@@ -260,7 +261,7 @@ def unpack(packed: tuple, request: LookaheadRequest, robot: Any) -> list:
         residuals = {name: value for name, value in zip(RESIDUAL_NAMES, values[6:])
                      if value == value}  # NaN: not reported
         q_ik, q = q_iks[index], qs[index]
-        entries.append(_Tracked(
+        entries.append(TrackedTick(
             values[0], key, serial, dt, limited, q_ik_in, q_in, None, int(values[1]),
             bool(values[2]), q_ik, q, vs[index], positions[index], velocities[index], message,
             residuals, values[3], values[4], values[5]))
