@@ -41,6 +41,15 @@ def test_inputs_are_taken_in_at_their_stamp_by_stamp_then_arrival():
     intake.take_due(0.03, REFERENCE_COM, 0, rejections)
     assert xs(intake) == [0.0, 0.05, 0.1, 0.2, 0.25, 0.3] and intake.pending_goals == 0
     assert rejections == [] and not intake.inputs
+    # due together at a late tick: by stamp first, whatever the arrival
+    intake.push_goals([goal(0.8)], None, t=0.03, launched=0)  # None: the tick's own time
+    intake.push_goals([goal(0.7)], 0.05, t=0.03, launched=0)
+    intake.push_goals([goal(0.6)], 0.04, t=0.03, launched=0)
+    intake.take_due(0.045, REFERENCE_COM, 0, rejections)
+    assert xs(intake)[6:] == [0.6, 0.8]
+    intake.push_goals([goal(0.9)], 0.2, t=0.05, launched=0)
+    intake.take_due(0.3, REFERENCE_COM, 0, rejections)
+    assert xs(intake)[6:] == [0.6, 0.8, 0.7, 0.9]
 
 
 def test_the_queue_bound_counts_queued_launched_and_pending_goals_and_rejects_the_newest():
@@ -114,6 +123,11 @@ def test_an_estimate_is_fresh_until_its_timeout_then_stale():
     assert intake.estimate_state(0.6000001) == 'stale' and intake.fresh_estimate(0.61) is None
     intake.settings = ControllerSettings(com_state_timeout_s=0.2)  # read at each call
     assert intake.estimate_state(0.65) == 'fresh'
+    intake = GoalIntake(ControllerSettings(com_state_timeout_s=0.25))
+    intake.push_com_estimate(estimate(), 0.25)
+    intake.take_due(0.25, REFERENCE_COM, 0, [])
+    assert intake.estimate_state(0.5) == 'fresh'  # exactly the timeout old: not older
+    assert intake.estimate_state(float(np.nextafter(0.5, 1.0))) == 'stale'
 
 
 def test_drop_goals_drops_the_queue_and_the_goals_not_taken_in_but_keeps_the_estimates():

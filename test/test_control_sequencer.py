@@ -34,6 +34,7 @@ def test_a_hop_launched_from_idle_starts_plan_ahead_s_later_and_ends_on_its_tick
     hops.launch(0.0, goal(0.04), None, [])
     assert hops.launched == 1 and hops.next.start_t == pytest.approx(3 * DT)
     assert not hops.starts_now(0.0) and not hops.next_due(2 * DT) and hops.next_due(3 * DT)
+    assert not hops.starts_now(2 * DT) and hops.starts_now(3 * DT)
     assert hops.start_next(3 * DT) is None
     plan = hops.plan
     assert hops.launched == 0 and hops.hop_index == 1 and hops.last_plan_t == 3 * DT
@@ -146,6 +147,7 @@ def test_the_plans_are_those_of_plan_hop_and_serials_are_shared():
     hops = HopSequencer(HopParams(), FEET, ControllerSettings(1 / DT), standing_start(FEET),
                         None, serials)
     hops.launch(0.0, goal(0.04), None, [])
+    assert hops.starts_now(0.0) and hops.next.start_t == 0.0  # plan_ahead_s = 0: at once
     assert next(serials) == 2  # the robot models take theirs from the same counter
     hops.start_next(0.0)
     expected = plan_hop(standing_start(FEET), goal(0.04), HopParams(), FEET)
