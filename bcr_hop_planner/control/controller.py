@@ -323,7 +323,7 @@ class HopController:
                 if hops.starts_now(t):  # plan_ahead_s = 0
                     new_plan = self._start_next_hop(t, rejections)
             hops.mark_idle(t)
-            entry = self._ahead.take(t, hops.segment_key(), self._tracker, self.settings.dt)
+            entry = self._ahead.take(t, hops.segment_key(), self._tracker, self._settings.dt)
             sample = entry.sample if entry is not None else None
             if sample is None:
                 sample = hops.sample(t)
@@ -401,7 +401,7 @@ class HopController:
         if entry is None:
             began = time.perf_counter()
             try:
-                entry = self._tracker.track(t, sample, self.settings.dt)
+                entry = self._tracker.track(t, sample, self._settings.dt)
             except Exception as exn:  # noqa: BLE001 - hold the last safe posture
                 errors.append(f'IK failed, holding the last safe posture: '
                               f'{type(exn).__name__}: {exn}')
@@ -428,13 +428,14 @@ class HopController:
                 positions: np.ndarray, velocities: np.ndarray, error: str,
                 rejections: list[Rejection], **tracking: Any) -> TickOutput:
         """The tick's output: the posture, the sample, the hop state and ``tracking``."""
-        hops = self._hops
+        hops, intake = self._hops, self._intake
         return TickOutput(
             t=t, mode=mode, phase=sample.phase, q=q, v=v,
-            joint_names=tuple(self.robot.joint_names), joint_positions=positions,
+            joint_names=tuple(self._tracker.robot.joint_names), joint_positions=positions,
             joint_velocities=velocities, base_position_in_world=q[0:3].copy(),
             base_quaternion_in_world=q[3:7].copy(), sample=sample, hop_index=hops.hop_index,
-            hop_time=hops.hop_time(t), plan=hops.plan, queue_length=self.queue_length,
-            com_estimate_state=self.com_estimate_state(t), planned_from=hops.planned_from,
+            hop_time=hops.hop_time(t), plan=hops.plan,
+            queue_length=len(intake.queue) + hops.launched,
+            com_estimate_state=intake.estimate_state(t), planned_from=hops.planned_from,
             plan_compute_s=hops.plan_compute_s, last_plan_t=hops.last_plan_t, error=error,
             rejections=tuple(rejections), **tracking)
