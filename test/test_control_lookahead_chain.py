@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from itertools import count
 
+from fixtures import FEET
 import numpy as np
 import pytest
 
@@ -18,7 +19,6 @@ from bcr_hop_planner.robot.model import default_robot
 from bcr_hop_planner.robot.safety import OutputLimiter
 
 DT = 0.01
-FEET = FootGeometry()
 START = standing_start(FEET)
 
 

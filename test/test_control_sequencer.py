@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from itertools import count
 
+from fixtures import FEET
 import numpy as np
 import pytest
 
@@ -15,7 +16,6 @@ from bcr_hop_planner.planning.config import standing_start
 from bcr_hop_planner.planning.planner import plan_hop
 
 DT = 0.01
-FEET = FootGeometry()
 
 
 def goal(x: float) -> HopGoal:

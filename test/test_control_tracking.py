@@ -5,6 +5,7 @@ from __future__ import annotations
 from itertools import count
 import math
 
+from fixtures import FEET
 import numpy as np
 import pytest
 
@@ -12,7 +13,7 @@ from bcr_hop_planner.control.sequencer import standing_hold_sample
 from bcr_hop_planner.control.tracking import (carried_configuration, compute_tracking,
                                               Tracker, zmp_margin)
 from bcr_hop_planner.exceptions import BcrError
-from bcr_hop_planner.planning.config import ComState, FootGeometry, HopGoal, HopParams
+from bcr_hop_planner.planning.config import ComState, HopGoal, HopParams
 from bcr_hop_planner.planning.config import StartState, standing_start
 from bcr_hop_planner.planning.planner import plan_hop
 from bcr_hop_planner.robot.ik import IkWeights, WeightedIk
@@ -20,7 +21,6 @@ from bcr_hop_planner.robot.model import default_robot
 from bcr_hop_planner.robot.safety import OutputLimiter
 
 DT = 0.002
-FEET = FootGeometry()
 START = standing_start(FEET)
 
 
