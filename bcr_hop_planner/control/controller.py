@@ -22,7 +22,8 @@ timing, the lookahead's exactness). Across them:
 - **Parameters** (:meth:`~HopController.set_params`) apply from the next hop launched (never
   to the hop in flight, nor to one already launched); a new robot
   (:meth:`~HopController.set_robot`) from the next tick without a hop in flight; new
-  ``settings`` (assigned between ticks) at once, except ``limit_output`` (at the next robot).
+  ``settings`` (assigned between ticks) from the next tick, except ``limit_output`` (from the
+  next robot model adopted) and ``recent_rejections_kept`` (fixed at construction).
 - **Cancel** drops the queue (and the goals not yet taken in, and a launched hop that has not
   started); the hop in flight finishes and the robot settles into the standing hold.
 - **Idle** holds a standing posture over the current feet; the IK runs at every tick.
