@@ -15,9 +15,15 @@ Tasks, all imposed at every tick, stacked as weighted rows of one least-squares 
 Each Newton-Raphson step is ``dq = J# e + (I - J# J) z`` with the singularity-robust (damped
 least-squares) inverse ``J# = (J^T J + k I)^-1 J^T`` of Nakamura and Hanafusa (damping ``k``)
 and the posture step ``z = w_p (q_ref - q)`` on the joints (first step of a tick only), in the
-tangent space with the floating base included, warm-started from the previous tick. Joints
-that would cross a position limit are clamped to it and the tasks are re-solved with the
-others. A tick stops as soon as the COM and soles are within tolerance and the weighted soft
+tangent space with the floating base included, warm-started from the previous tick.
+
+``weights.method`` chooses how the joint limits enter. ``'qp'`` (default): every step is the
+same weighted least squares with each joint's displacement over the tick boxed by its position
+limit (approached with a braking velocity), its velocity limit and an acceleration limit around
+the previous tick's velocity (:mod:`bcr_hop_planner.robot.limits`), solved exactly by an active
+set, so that the motion the IK outputs is one the joints can follow. ``'sr'``: the paper's plain
+SR-inverse; joints that would cross a position limit are clamped to it and the tasks are
+re-solved with the others. A tick stops as soon as the COM and soles are within tolerance and the weighted soft
 tasks (trunk, angular momentum) are met or no longer improving.
 """
 
@@ -30,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from bcr_hop_planner.exceptions import IkError, ModelError
+from bcr_hop_planner.robot.limits import solve_box_least_squares, tick_displacement_bounds
 from bcr_hop_planner.robot.model import RobotModel
 from bcr_hop_planner.planning.config import StartState
 from bcr_hop_planner.planning.planner import standing_sample
@@ -56,6 +63,11 @@ N_TASK_ROWS = 21
 MAX_ABS_INPUT = 1e6
 _COM, _LEFT, _RIGHT, _TRUNK, _MOMENTUM = (slice(0, 3), slice(3, 9), slice(9, 15),
                                           slice(15, 18), slice(18, 21))
+#: The choices of ``IkWeights.method``.
+IK_METHODS = ('qp', 'sr')
+#: Outputs of the latest ticks whose velocity :meth:`WeightedIk.solve` remembers (the
+#: acceleration bound of a tick starting from one of them).
+VELOCITY_MEMORY = 64
 
 
 @dataclass(frozen=True)
@@ -87,6 +99,17 @@ class IkWeights:
             after landings) and the soles within 0.27 mm (off: 2.2 mm), but the clamped
             joints cost the soft angular-momentum task: flight |L| up to 0.19 kg m^2/s on
             the turning hop (off: 0.0035), which a real robot in flight cannot follow.
+            Only used by ``method='sr'``.
+        method: ``'qp'``: joint position, velocity and acceleration bounds inside every
+            step (box-constrained least squares); ``'sr'``: the paper's SR-inverse with the
+            clamp-and-re-solve position limits above (the solver before ``'qp'``) [-].
+        acceleration_limit: ``'qp'``: bound on every joint's acceleration a_max
+            [rad/s^2], > 0. The URDF has none; 300 keeps the published joint accelerations at
+            p99 <= 300 and max <= 1000 (benchmarks/ik_limits.py), about a tenth of what the
+            URDF efforts allow the lightest link (an arm) at standstill.
+        braking_fraction: ``'qp'``: the deceleration with which a joint may approach a
+            position limit, as a fraction of ``acceleration_limit``, in (0, 1] [-].
+        active_set_passes: ``'qp'``: active-set passes of each box-constrained step, >= 1.
 
     The COM and soles get 10: they must be met to 1e-6 whatever the soft tasks ask. The
     trunk / angular-momentum multipliers (0.03, 3) balance eq. 24 against eq. 25: a trunk
@@ -109,6 +132,10 @@ class IkWeights:
     soft_progress: float = 0.8
     limit_passes: int = 3
     velocity_limits: bool = False
+    method: str = 'qp'
+    acceleration_limit: float = 5000.0
+    braking_fraction: float = 0.5
+    active_set_passes: int = 12
 
     def __post_init__(self) -> None:
         """Validate: finite, non-negative weights; positive damping and tolerances."""
@@ -122,8 +149,13 @@ class IkWeights:
         if not 0.0 < float(self.soft_progress) <= 1.0:
             raise IkError(f'soft_progress must be in (0, 1], got {self.soft_progress=}')
         object.__setattr__(self, 'soft_progress', float(self.soft_progress))
+        if self.method not in IK_METHODS:
+            raise IkError(f'method must be one of {IK_METHODS}, got method={self.method!r}')
+        if not 0.0 < float(self.braking_fraction) <= 1.0:
+            raise IkError(f'braking_fraction must be in (0, 1], got {self.braking_fraction=}')
+        object.__setattr__(self, 'braking_fraction', float(self.braking_fraction))
         for name in ('damping', 'com_tolerance', 'sole_tolerance', 'soft_tolerance',
-                     'step_tolerance'):
+                     'step_tolerance', 'acceleration_limit'):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value <= 0.0:
                 raise IkError(f'{name} must be finite and > 0, got {name}={value}')
@@ -131,7 +163,8 @@ class IkWeights:
         if not isinstance(self.velocity_limits, (bool, np.bool_)):
             raise IkError(f'velocity_limits must be a bool, got {self.velocity_limits!r}')
         object.__setattr__(self, 'velocity_limits', bool(self.velocity_limits))
-        for name, low in (('max_iterations', 1), ('limit_passes', 0)):
+        for name, low in (('max_iterations', 1), ('limit_passes', 0),
+                          ('active_set_passes', 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise IkError(f'{name} must be an integer >= {low}, got {value!r}')
@@ -213,6 +246,7 @@ class WeightedIk:
         self._hessian = np.zeros((nv, nv))
         self._rhs = np.zeros((nv, 2))
         self._posture_step = np.zeros(nv)
+        self._velocity_memory: dict[bytes, np.ndarray] = {}  # q bytes -> joint v [rad/s]
 
     # ---- task errors and Jacobians (exposed for tests and the benchmark) -------------------
     def task_errors(self, q: np.ndarray, sample: PlanSample,
@@ -310,13 +344,19 @@ class WeightedIk:
         return q
 
     # ---- the solver -----------------------------------------------------------------------------
-    def solve(self, q_prev: np.ndarray, sample: PlanSample, dt: float) -> IkResult:
+    def solve(self, q_prev: np.ndarray, sample: PlanSample, dt: float,
+              joint_velocity_prev: np.ndarray | None = None) -> IkResult:
         """Run one controller tick of the weighted IK.
 
         Args:
             q_prev: Configuration at the previous tick (warm start and reference of ``v``).
             sample: Targets of this tick (from ``HopPlan.sample(t)``).
             dt: Tick period [s], > 0 (for ``v`` and the angular-momentum constraint).
+            joint_velocity_prev: ``'qp'``: the joints' velocity of the tick that ended at
+                ``q_prev`` [rad/s] (its acceleration bound is taken around it). None: the
+                velocity this solver output with ``q_prev`` if it is one of its latest
+                ``VELOCITY_MEMORY`` outputs, else unknown (no acceleration bound this tick;
+                the position and velocity bounds stay). Ignored by ``'sr'``.
 
         Returns:
             The best configuration found; ``converged`` says whether the COM and soles met
@@ -327,9 +367,20 @@ class WeightedIk:
                 ``q_prev``, bad ``sample``/``dt``), or a numerical failure (singular system,
                 non-finite result) instead of a NaN configuration.
         """
+        w = self.weights
+        qp = w.method == 'qp'
+        if qp:
+            velocity_prev = self._velocity_prev(q_prev, joint_velocity_prev)
         q_prev = self._check(q_prev, sample, dt)
-        model, data, w = self._model, self._data, self.weights
-        if w.velocity_limits:  # this tick's joint bounds: position and velocity limits
+        model, data = self._model, self._data
+        if qp:
+            joints_prev = q_prev[self._joint_q]
+            lower, upper = tick_displacement_bounds(
+                joints_prev, velocity_prev, dt, self._position_lower, self._position_upper,
+                self._velocity_limit, w.acceleration_limit, w.braking_fraction)
+            self._lower, self._upper = joints_prev + lower, joints_prev + upper
+            standing_still_ok = bool((lower <= 0.0).all() and (upper >= 0.0).all())
+        elif w.velocity_limits:  # this tick's joint bounds: position and velocity limits
             joints_prev = q_prev[self._joint_q]
             with np.errstate(over='ignore'):  # a huge dt: no velocity bound (inf)
                 reach = self._velocity_limit * (dt * (1.0 - 1e-9))  # inside: no limiter round-off
@@ -383,7 +434,8 @@ class WeightedIk:
             soft = werr[15:]
             soft_cost = soft @ soft
             if hard_ok and (soft_cost <= soft_tol2 or last_step <= w.step_tolerance
-                            or soft_cost >= w.soft_progress * last_cost):
+                            or soft_cost >= w.soft_progress * last_cost) and (
+                                not qp or iterations or standing_still_ok):
                 break
             if iterations >= w.max_iterations:
                 break
@@ -411,7 +463,13 @@ class WeightedIk:
             try:
                 solution = _solve_spd(hessian, self._rhs)
                 step = solution[:, 0] + posture_step - solution[:, 1]
-                step = self._bounded_step(q, step)
+                if qp:  # the same objective, H step = J^T e + k z, inside this tick's box
+                    joints = q[joint_q]
+                    step = solve_box_least_squares(
+                        hessian, self._rhs[:, 0] + w.damping * posture_step, joint_v,
+                        self._lower - joints, self._upper - joints, step, w.active_set_passes)
+                else:
+                    step = self._bounded_step(q, step)
             except np.linalg.LinAlgError as exn:
                 raise IkError(f'IK step failed (singular system) at q={q.tolist()}') from exn
             last_step = float(np.abs(step).max())
@@ -443,8 +501,29 @@ class WeightedIk:
             raise IkError(f'IK produced a non-finite configuration from q_prev={q_prev.tolist()}')
         q.setflags(write=False)
         velocity.setflags(write=False)
+        if qp:
+            memory = self._velocity_memory
+            if len(memory) >= VELOCITY_MEMORY:
+                del memory[next(iter(memory))]
+            memory[q.tobytes()] = (q[joint_q] - q_prev[joint_q]) / dt
         return IkResult(q=q, v=velocity, iterations=iterations, residuals=residuals,
                         converged=bool(hard_ok))
+
+    def _velocity_prev(self, q_prev: np.ndarray,
+                       joint_velocity_prev: np.ndarray | None) -> np.ndarray | None:
+        """The joint velocity that ended at ``q_prev``: given, remembered, or None."""
+        if joint_velocity_prev is None:
+            key = np.asarray(q_prev, dtype=float).tobytes()
+            return self._velocity_memory.get(key)
+        try:
+            velocity = np.array(joint_velocity_prev, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exn:
+            raise IkError(f'joint_velocity_prev must be a vector of {len(self._joint_v)} '
+                          f'numbers, got {joint_velocity_prev!r}') from exn
+        if velocity.shape[0] != len(self._joint_v) or not np.isfinite(velocity).all():
+            raise IkError(f'joint_velocity_prev must have {len(self._joint_v)} finite entries, '
+                          f'got {velocity.tolist()}')
+        return velocity
 
     def _bounded_step(self, q: np.ndarray, step: np.ndarray) -> np.ndarray:
         """Clamp the joints that would cross a limit and re-solve the tasks with the others."""
@@ -507,12 +586,14 @@ def standing_configuration(robot: RobotModel, start: StartState) -> np.ndarray:
     # Repeated ticks, each with a strong null-space posture pull (the posture step is taken
     # once per tick; tolerances below reach so that every tick steps), trunk upright; then
     # the default settings to report the residuals.
+    # A static solve (dt = 1 s, no motion to bound): the SR-inverse, whatever the default.
     settle = WeightedIk(robot, IkWeights(max_iterations=3, posture=0.3, trunk_attitude=1.0,
                                          com_tolerance=1e-14, sole_tolerance=1e-14,
-                                         soft_tolerance=1e-14))
+                                         soft_tolerance=1e-14, method='sr'))
     for _ in range(60):
         q = np.array(settle.solve(q, sample, dt=1.0).q)
-    result = WeightedIk(robot, IkWeights(max_iterations=20, trunk_attitude=1.0)).solve(
+    result = WeightedIk(robot, IkWeights(max_iterations=20, trunk_attitude=1.0,
+                                         method='sr')).solve(
         q, sample, dt=1.0)
     q = np.array(result.q)
     worst = max(result.residuals['com'], result.residuals['left_sole'],

@@ -1,0 +1,141 @@
+"""Joint bounds of one IK tick and the box-constrained least squares that respects them.
+
+The ``'qp'`` method of :class:`~bcr_hop_planner.robot.ik.WeightedIk` bounds each joint's
+displacement over a tick, ``d = q - q_prev`` [rad], by the intersection of
+
+* the velocity limit: ``|d| <= v_max dt`` (URDF ``velocity``);
+* the acceleration limit around the previous tick's velocity ``v_prev``:
+  ``|d - v_prev dt| <= a_max dt^2`` (the URDF has none: ``IkWeights.acceleration_limit``);
+* the position limits, approached with a braking velocity: after the tick the joint must still
+  be able to stop before the limit at the braking deceleration ``a_b`` (a fraction
+  ``IkWeights.braking_fraction`` of ``a_max``), ``v^2 / (2 a_b) <= margin - v dt``, i.e.
+  ``v <= -a_b dt + sqrt((a_b dt)^2 + 2 a_b margin)``. The bound shrinks to 0 with the margin,
+  so a joint slows down smoothly to rest at its limit instead of stopping within one tick; with
+  ``a_b <= a_max`` the next tick's acceleration bound always leaves a feasible velocity
+  (the braking bound of the next margin is at least ``v - a_b dt``).
+
+When the intersection is empty (``v_prev`` beyond the braking or velocity bound, e.g. a
+configuration given from outside), the safe interval (position, braking, velocity) wins and the
+acceleration bound gives way: the result is the safe point nearest to the acceleration interval.
+
+:func:`solve_box_least_squares` then minimises ``0.5 x^T H x - g^T x`` with the bounds on a
+subset of the variables (the floating base is free) by a primal active set: clamp the free
+variables that leave their box, release the clamped ones whose gradient points inside, repeat.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Relative shrink of the velocity bound, so that the output limiter (which compares with the
+#: URDF limit) never sees a round-off excess.
+VELOCITY_MARGIN = 1e-9
+
+
+def braking_speed(margin_rad: np.ndarray, deceleration: float, dt: float) -> np.ndarray:
+    """Largest speed towards a limit ``margin_rad`` away that can still stop before it [rad/s].
+
+    Args:
+        margin_rad: Distance to the limit at the start of the tick, >= 0 [rad].
+        deceleration: Braking deceleration a_b, > 0 [rad/s^2].
+        dt: Tick period, > 0 [s].
+
+    Returns:
+        ``-a_b dt + sqrt((a_b dt)^2 + 2 a_b margin)``, 0 at the limit.
+    """
+    reach = deceleration * dt
+    return np.sqrt(reach * reach + 2.0 * deceleration * np.maximum(margin_rad, 0.0)) - reach
+
+
+def tick_displacement_bounds(joints_prev: np.ndarray, velocity_prev: np.ndarray | None,
+                             dt: float, position_lower: np.ndarray,
+                             position_upper: np.ndarray, velocity_limit: np.ndarray,
+                             acceleration_limit: float, braking_fraction: float,
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds on each joint's displacement over one tick (see the module doc).
+
+    Args:
+        joints_prev: Joint positions at the previous tick [rad].
+        velocity_prev: Joint velocities of the previous tick [rad/s]; None: unknown (no
+            acceleration bound this tick).
+        dt: Tick period, > 0 [s].
+        position_lower, position_upper: URDF position limits [rad].
+        velocity_limit: URDF velocity limits, > 0 [rad/s].
+        acceleration_limit: a_max, > 0 [rad/s^2].
+        braking_fraction: a_b / a_max, in (0, 1].
+
+    Returns:
+        ``(lower, upper)`` displacement bounds [rad], ``lower <= upper``.
+    """
+    with np.errstate(over='ignore', invalid='ignore'):
+        reach = velocity_limit * (dt * (1.0 - VELOCITY_MARGIN))
+        deceleration = braking_fraction * acceleration_limit
+        margin_up = position_upper - joints_prev
+        margin_down = joints_prev - position_lower
+        upper = np.minimum(reach, dt * braking_speed(margin_up, deceleration, dt))
+        lower = -np.minimum(reach, dt * braking_speed(margin_down, deceleration, dt))
+        upper = np.minimum(upper, np.maximum(margin_up, 0.0))
+        lower = np.maximum(lower, np.minimum(-margin_down, 0.0))
+    # Outside a position limit: straight back to it (the safe interval is that one point).
+    above, below = margin_up < 0.0, margin_down < 0.0
+    upper[above] = lower[above] = margin_up[above]
+    upper[below] = lower[below] = -margin_down[below]
+    if velocity_prev is not None:
+        centre = np.asarray(velocity_prev) * dt
+        change = acceleration_limit * dt * dt
+        # The safe point nearest to the acceleration interval when they do not meet.
+        new_lower = np.clip(centre - change, lower, upper)
+        new_upper = np.clip(centre + change, lower, upper)
+        lower, upper = new_lower, new_upper
+    return lower, upper
+
+
+def solve_box_least_squares(hessian: np.ndarray, gradient: np.ndarray, bounded: np.ndarray,
+                            lower: np.ndarray, upper: np.ndarray, unconstrained: np.ndarray,
+                            max_passes: int) -> np.ndarray:
+    """Minimise ``0.5 x^T H x - g^T x`` subject to ``lower <= x[bounded] <= upper``.
+
+    Args:
+        hessian: Symmetric positive-definite H, (n, n).
+        gradient: g, (n,).
+        bounded: Indices of the bounded variables, (m,).
+        lower, upper: Their bounds, (m,), ``lower <= upper``.
+        unconstrained: ``H^-1 g`` (already solved by the caller), (n,).
+        max_passes: Active-set passes, >= 1; the last iterate is clipped into the box.
+
+    Returns:
+        The minimiser x (exact when the active set settled within ``max_passes``).
+    """
+    x = unconstrained
+    values = x[bounded]
+    if ((values >= lower) & (values <= upper)).all():
+        return x
+    n = hessian.shape[0]
+    at_lower = np.zeros(bounded.shape[0], dtype=bool)
+    at_upper = np.zeros(bounded.shape[0], dtype=bool)
+    for _ in range(max_passes):
+        values = x[bounded]
+        free_bounded = ~(at_lower | at_upper)
+        new_lower = free_bounded & (values < lower)
+        new_upper = free_bounded & (values > upper)
+        if not (new_lower.any() or new_upper.any()):
+            # Primal feasible: release the clamped variables whose gradient points inside.
+            residual = (gradient - hessian @ x)[bounded]
+            release = (at_lower & (residual > 0.0)) | (at_upper & (residual < 0.0))
+            if not release.any():
+                return x
+            at_lower &= ~release
+            at_upper &= ~release
+        at_lower |= new_lower
+        at_upper |= new_upper
+        fixed_index = bounded[at_lower | at_upper]
+        fixed_value = np.where(at_lower, lower, upper)[at_lower | at_upper]
+        free = np.ones(n, dtype=bool)
+        free[fixed_index] = False
+        x = np.zeros(n)
+        x[fixed_index] = fixed_value
+        rhs = gradient[free] - hessian[free][:, fixed_index] @ fixed_value
+        x[free] = np.linalg.solve(hessian[np.ix_(free, free)], rhs)
+    values = np.clip(x[bounded], lower, upper)
+    x[bounded] = values
+    return x
