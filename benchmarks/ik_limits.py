@@ -12,7 +12,9 @@ alone (never its internal residuals):
   [rad/s^2], over all ticks and joints;
 * ``pos_margin``: smallest distance of a joint to its position limit [rad] (< 0: outside);
 * ``|L-dL|``: max flight centroidal angular momentum (pinocchio's centroidal map on the
-  central-difference velocity; the plans carry dL = 0) [kg m^2/s];
+  central-difference velocity, as ``wholebody_summary``; the plans carry dL = 0) [kg m^2/s];
+  ``tick |L|``: the same with each tick's own velocity ``(q_k - q_{k-1}) / dt`` at ``q_k`` (what
+  the IK's momentum rows bound; the two differ by O(dt) times the joint accelerations);
 * ``com err`` / ``sole err``: max COM / sole-centre distance to the plan [m];
 * ``tau ratio``: max over ticks and joints of |RNEA torque| / the URDF effort limit.
 """
@@ -57,6 +59,10 @@ def hop_metrics(robot, trace) -> dict:
     joints = qs[:, joint_q]
     margin = np.minimum(joints - robot.joint_position_lower, robot.joint_position_upper - joints)
     torque = np.zeros(len(qs))
+    tick_momentum = np.zeros(len(qs))
+    for k in range(1, len(qs)):
+        tick_momentum[k] = np.linalg.norm(pin.computeCentroidalMomentum(
+            model, data, qs[k], steps[k - 1] / trace.dt).angular)
     for k in range(len(qs)):
         tau = pin.rnea(model, data, qs[k], trace.v[k], trace.a[k])[joint_v]
         torque[k] = float(np.max(np.abs(tau) / robot.joint_effort_limit))
@@ -73,6 +79,7 @@ def hop_metrics(robot, trace) -> dict:
         'pos_margin': float(margin.min()),
         'flight_L': (float(np.linalg.norm(trace.angular_momentum[flight], axis=1).max())
                      if flight.any() else 0.0),
+        'tick_L': float(tick_momentum[flight].max()) if flight.any() else 0.0,
         'com_err': float(np.linalg.norm(trace.com_actual - trace.com_planned, axis=1).max()),
         'sole_err': sole,
         'tau_ratio': float(torque[1:-1].max()),
@@ -98,7 +105,7 @@ def main() -> int:
         print(json.dumps(results, indent=2))
         return 0
     header = (f'{"hop":<16} {"method":<6} {"v/limit":>8} {"a p50":>8} {"a p99":>8} '
-              f'{"a max":>9} {"pos margin":>10} {"|L-dL|":>9} {"COM err":>9} {"sole err":>9} '
+              f'{"a max":>9} {"pos margin":>10} {"|L-dL|":>9} {"tick |L|":>9} {"COM err":>9} {"sole err":>9} '
               f'{"tau/eff":>8} {"ik ms":>6}')
     print(f'dt = {DT} s, single hops from rest, no output limiter; a in rad/s^2, L in kg m^2/s')
     print(header)
@@ -107,7 +114,7 @@ def main() -> int:
         for method, m in by_method.items():
             print(f'{name:<16} {method:<6} {m["v_ratio"]:>8.3f} {m["a_p50"]:>8.1f} '
                   f'{m["a_p99"]:>8.1f} {m["a_max"]:>9.1f} {m["pos_margin"]:>10.4f} '
-                  f'{m["flight_L"]:>9.2e} {m["com_err"]:>9.2e} {m["sole_err"]:>9.2e} '
+                  f'{m["flight_L"]:>9.2e} {m["tick_L"]:>9.2e} {m["com_err"]:>9.2e} {m["sole_err"]:>9.2e} '
                   f'{m["tau_ratio"]:>8.2f} {m["ik_ms_median"]:>6.3f}')
     return 0 if all(math.isfinite(m['v_ratio']) for r in results.values()
                     for m in r.values()) else 1

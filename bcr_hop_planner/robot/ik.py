@@ -104,9 +104,11 @@ class IkWeights:
             step (box-constrained least squares); ``'sr'``: the paper's SR-inverse with the
             clamp-and-re-solve position limits above (the solver before ``'qp'``) [-].
         acceleration_limit: ``'qp'``: bound on every joint's acceleration a_max
-            [rad/s^2], > 0. The URDF has none; 300 keeps the published joint accelerations at
-            p99 <= 300 and max <= 1000 (benchmarks/ik_limits.py), about a tenth of what the
-            URDF efforts allow the lightest link (an arm) at standstill.
+            [rad/s^2], > 0. The URDF has none. The plans' flight foot trajectories need
+            ~1,800 rad/s^2 at hip and knee (5 cm forward hop, benchmarks/ik_limits.py);
+            below that the soles fall behind and the COM and base follow them off the plan
+            (1000: COM 12 mm off). 5000 keeps COM and soles within 2e-6 m on the five hop
+            kinds and the largest torque within ~2x the URDF efforts (SR-inverse: 25x).
         braking_fraction: ``'qp'``: the deceleration with which a joint may approach a
             position limit, as a fraction of ``acceleration_limit``, in (0, 1] [-].
         active_set_passes: ``'qp'``: active-set passes of each box-constrained step, >= 1.

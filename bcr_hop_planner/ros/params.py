@@ -26,7 +26,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from bcr_hop_planner.planning.config import FootGeometry, HopParams, StartState, standing_start
 from bcr_hop_planner.control.controller import ControllerSettings
 from bcr_hop_planner.exceptions import BcrError, ConfigError
-from bcr_hop_planner.robot.ik import IkWeights
+from bcr_hop_planner.robot.ik import IK_METHODS, IkWeights
 
 HOP_PREFIX = 'hop.'
 FEET_PREFIX = 'feet.'
@@ -106,8 +106,11 @@ _IK_RANGES: dict[str, tuple[float, float]] = {
     'max_iterations': (1, 100), 'com_tolerance': (1e-12, 1.0), 'sole_tolerance': (1e-12, 1.0),
     'soft_tolerance': (1e-12, 1.0), 'step_tolerance': (1e-12, 1.0),
     'soft_progress': (1e-6, 1.0), 'limit_passes': (0, 100),
+    'acceleration_limit': (1e-3, 1e9), 'braking_fraction': (1e-3, 1.0),
+    'active_set_passes': (1, 100),
 }
-_CHOICES = {'vertical_mode': ('default', 'paper'), 'zmp_mode': ('constrained', 'closed_form')}
+_CHOICES = {'vertical_mode': ('default', 'paper'), 'zmp_mode': ('constrained', 'closed_form'),
+            'method': IK_METHODS}
 _ATTRIBUTE = re.compile(r'^        (\w+): (.*)$')
 _UNIT = re.compile(r'\s*\[(?!\s*-?[\d.]+\s*,)([^\]]+)\]')
 
