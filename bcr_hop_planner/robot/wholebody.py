@@ -143,6 +143,9 @@ def track_plan(plan_or_plans, robot: RobotModel | None = None, dt: float = 0.002
                ik: WeightedIk | None = None) -> WholebodyTrace:
     """Run the IK at every tick of a hop (or of hops chained one after the other).
 
+    The robot starts at rest in its standing configuration; each tick starts from the previous
+    tick's output (so a ``'qp'`` IK bounds every tick's joint acceleration).
+
     Args:
         plan_or_plans: One ``HopPlan`` or a sequence of them (each starting where the previous
             one ended, as ``plan_sequence`` returns them).
@@ -173,13 +176,15 @@ def track_plan(plan_or_plans, robot: RobotModel | None = None, dt: float = 0.002
         't', 'phase', 'q', 'com_planned', 'zmp_planned', 'left_planned', 'right_planned',
         'left_contact', 'right_contact', 'polygon', 'ms', 'iterations', 'converged')}
     index = 0
+    rest = np.zeros(len(robot.joint_v_indices))
     for k in range(n_ticks):
         t = k * dt
         while index + 1 < len(plans) and t >= offsets[index + 1] - 1e-12:
             index += 1
         sample = plans[index].sample(min(max(t - offsets[index], 0.0), plans[index].duration))
         start = time.perf_counter()
-        result = ik.solve(q, sample, dt)
+        # From rest: the first tick's acceleration bound ('qp') is taken around v = 0.
+        result = ik.solve(q, sample, dt, joint_velocity_prev=rest if k == 0 else None)
         elapsed = time.perf_counter() - start
         q = result.q
         rows['t'].append(t)
