@@ -56,6 +56,7 @@ setup(
             'hypothesis',
             'ruff',
             'pin-pink',
+            'daqp',  # benchmarks/bench_ik.py: Pink's fastest QP backend
             'example-robot-data',
             'colcon-common-extensions',
         ],

@@ -105,8 +105,8 @@ def main() -> int:
         print(json.dumps(results, indent=2))
         return 0
     header = (f'{"hop":<16} {"method":<6} {"v/limit":>8} {"a p50":>8} {"a p99":>8} '
-              f'{"a max":>9} {"pos margin":>10} {"|L-dL|":>9} {"tick |L|":>9} {"COM err":>9} {"sole err":>9} '
-              f'{"tau/eff":>8} {"ik ms":>6}')
+              f'{"a max":>9} {"pos margin":>10} {"|L-dL|":>9} {"tick |L|":>9} {"COM err":>9} '
+              f'{"sole err":>9} {"tau/eff":>8} {"ik ms":>6}')
     print(f'dt = {DT} s, single hops from rest, no output limiter; a in rad/s^2, L in kg m^2/s')
     print(header)
     print('-' * len(header))
@@ -114,8 +114,8 @@ def main() -> int:
         for method, m in by_method.items():
             print(f'{name:<16} {method:<6} {m["v_ratio"]:>8.3f} {m["a_p50"]:>8.1f} '
                   f'{m["a_p99"]:>8.1f} {m["a_max"]:>9.1f} {m["pos_margin"]:>10.4f} '
-                  f'{m["flight_L"]:>9.2e} {m["tick_L"]:>9.2e} {m["com_err"]:>9.2e} {m["sole_err"]:>9.2e} '
-                  f'{m["tau_ratio"]:>8.2f} {m["ik_ms_median"]:>6.3f}')
+                  f'{m["flight_L"]:>9.2e} {m["tick_L"]:>9.2e} {m["com_err"]:>9.2e} '
+                  f'{m["sole_err"]:>9.2e} {m["tau_ratio"]:>8.2f} {m["ik_ms_median"]:>6.3f}')
     return 0 if all(math.isfinite(m['v_ratio']) for r in results.values()
                     for m in r.values()) else 1
 

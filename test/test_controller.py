@@ -286,9 +286,9 @@ def test_settings_are_validated():
 def test_the_optional_output_limiter_keeps_every_joint_within_its_urdf_limits(robot):
     from bcr_hop_planner.robot.safety import check_joint_states
     dt = 0.002
-    # the IK without its own velocity bound, so that the limiter has work to do
+    # the SR-inverse IK without its own velocity bound, so that the limiter has work to do
     controller = HopController(robot, settings=ControllerSettings(1 / dt, limit_output=True),
-                               ik_weights=IkWeights(velocity_limits=False))
+                               ik_weights=IkWeights(velocity_limits=False, method='sr'))
     controller.push_goals([goal(0.04), goal(0.04, 0.03, 0.3)])  # the demo's turning hops
     outs = [controller.step(k * dt) for k in range(650)]
     assert controller.hops_completed == 2
@@ -432,7 +432,8 @@ def test_the_limiter_filters_the_published_command_and_never_becomes_the_iks_sta
     runs = []
     for limit_output in (False, True):
         controller = HopController(robot, settings=ControllerSettings(
-            1 / dt, limit_output=limit_output), ik_weights=IkWeights(velocity_limits=False))
+            1 / dt, limit_output=limit_output),
+            ik_weights=IkWeights(velocity_limits=False, method='sr'))
         controller.push_goals([goal(0.04), goal(0.0)])
         runs.append([controller.step(k * dt) for k in range(520)])
     raw, limited = runs
@@ -552,15 +553,15 @@ def test_the_lookahead_process_gives_bit_identical_outputs(robot):
 
 
 def test_the_velocity_bounded_ik_needs_no_limiter_and_keeps_the_com_on_the_plan(robot):
-    """With ``velocity_limits`` the IK bounds each joint's motion per tick by its URDF velocity
-    limit (and re-solves the tasks with the others): on the demo's turning hops the limiter
-    never acts and the whole-body COM stays on the plan; without it (the default) the limiter
-    scales ~25 % of the ticks down and the COM lags the plan by millimetres."""
+    """With ``velocity_limits`` the SR-inverse IK bounds each joint's motion per tick by its URDF
+    velocity limit (and re-solves the tasks with the others): on the demo's turning hops the
+    limiter never acts and the whole-body COM stays on the plan; without it the limiter scales
+    ~25 % of the ticks down and the COM lags the plan by millimetres."""
     dt = 0.002
     results = {}
     for bounded in (True, False):
         controller = HopController(robot, settings=ControllerSettings(1 / dt),
-                                   ik_weights=IkWeights(velocity_limits=bounded))
+                                   ik_weights=IkWeights(velocity_limits=bounded, method='sr'))
         controller.push_goals([goal(0.04), goal(0.04, 0.03, 0.3)])
         outs = [controller.step(k * dt) for k in range(650)]
         assert controller.hops_completed == 2
@@ -570,3 +571,17 @@ def test_the_velocity_bounded_ik_needs_no_limiter_and_keeps_the_com_on_the_plan(
     (limited_bounded, lag_bounded), (limited_raw, lag_raw) = results[True], results[False]
     assert limited_bounded == 0.0 and lag_bounded < 1e-4, results
     assert limited_raw > 0.1 and lag_raw > 1e-3, results
+
+
+def test_the_default_qp_ik_leaves_the_limiter_idle_and_the_com_on_the_plan(robot):
+    """The default 'qp' IK bounds position, velocity and acceleration inside its solve: on the
+    demo's turning hops the output limiter never acts and the COM stays within 1 um of the
+    plan (measured 0.51 um)."""
+    dt = 0.002
+    controller = HopController(robot, settings=ControllerSettings(1 / dt, limit_output=True))
+    controller.push_goals([goal(0.04), goal(0.04, 0.03, 0.3)])
+    outs = [controller.step(k * dt) for k in range(650)]
+    assert controller.hops_completed == 2
+    assert not any(o.limit_message for o in outs)
+    assert max(float(np.linalg.norm(robot.com_position(o.q) - o.sample.com_position_in_world))
+               for o in outs) < 1e-6

@@ -32,7 +32,10 @@ FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=400
 ROBOT = default_robot()
 IK = WeightedIk(ROBOT)
 # With the per-tick velocity bound (ik.velocity_limits)
-IK_BOUNDED = WeightedIk(ROBOT, IkWeights(velocity_limits=True))
+IK_BOUNDED = WeightedIk(ROBOT, IkWeights(velocity_limits=True, method='sr'))
+#: The SR-inverse: free to jump to a far target within a few ticks (the default 'qp' method
+#: would take the joints there at their velocity and acceleration limits).
+IK_SR = WeightedIk(ROBOT, IkWeights(method='sr'))
 STAND = standing_start()
 Q_STAND = np.array(standing_configuration(ROBOT, STAND))
 LOWER, UPPER = ROBOT.joint_position_lower, ROBOT.joint_position_upper
@@ -121,7 +124,7 @@ def solve_or_ik_error(q_prev, sample, dt) -> str:
         except IkError as exn:
             assert str(exn)
             return 'IkError'
-    check_result(result, q_prev, dt)
+    check_result(result, q_prev, dt, velocity_bounded=True)  # the default 'qp' bounds it too
     return 'converged' if result.converged else 'best_effort'
 
 
@@ -201,7 +204,7 @@ def test_planned_samples_from_the_stance_converge_or_give_a_finite_best_effort()
         for _ in range(3):  # a few ticks from the stance: the warm start catches up
             with warnings.catch_warnings():
                 warnings.simplefilter('error')
-                result = IK.solve(q, sample, DT)
+                result = IK_SR.solve(q, sample, DT)
             check_result(result, q, DT)
             q = result.q
         outcomes['converged' if result.converged else 'best_effort'] += 1

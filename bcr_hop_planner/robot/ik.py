@@ -23,8 +23,8 @@ limit (approached with a braking velocity), its velocity limit and an accelerati
 the previous tick's velocity (:mod:`bcr_hop_planner.robot.limits`), solved exactly by an active
 set, so that the motion the IK outputs is one the joints can follow. ``'sr'``: the paper's plain
 SR-inverse; joints that would cross a position limit are clamped to it and the tasks are
-re-solved with the others. A tick stops as soon as the COM and soles are within tolerance and the weighted soft
-tasks (trunk, angular momentum) are met or no longer improving.
+re-solved with the others. A tick stops as soon as the COM and soles are within tolerance and
+the weighted soft tasks (trunk, angular momentum) are met or no longer improving.
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ import numpy as np
 import pinocchio as pin
 
 from bcr_hop_planner.exceptions import IkError, ModelError
-from bcr_hop_planner.robot.limits import solve_box_least_squares, tick_displacement_bounds
+from bcr_hop_planner.robot.limits import (solve_box_least_squares, tick_displacement_bounds,
+                                          VelocityMemory)
 from bcr_hop_planner.robot.model import RobotModel
 from bcr_hop_planner.planning.config import StartState
 from bcr_hop_planner.planning.planner import standing_sample
@@ -65,9 +66,6 @@ _COM, _LEFT, _RIGHT, _TRUNK, _MOMENTUM = (slice(0, 3), slice(3, 9), slice(9, 15)
                                           slice(15, 18), slice(18, 21))
 #: The choices of ``IkWeights.method``.
 IK_METHODS = ('qp', 'sr')
-#: Outputs of the latest ticks whose velocity :meth:`WeightedIk.solve` remembers (the
-#: acceleration bound of a tick starting from one of them).
-VELOCITY_MEMORY = 64
 
 
 @dataclass(frozen=True)
@@ -248,7 +246,7 @@ class WeightedIk:
         self._hessian = np.zeros((nv, nv))
         self._rhs = np.zeros((nv, 2))
         self._posture_step = np.zeros(nv)
-        self._velocity_memory: dict[bytes, np.ndarray] = {}  # q bytes -> joint v [rad/s]
+        self._velocity_memory = VelocityMemory(len(joint_v))
 
     # ---- task errors and Jacobians (exposed for tests and the benchmark) -------------------
     def task_errors(self, q: np.ndarray, sample: PlanSample,
@@ -357,7 +355,7 @@ class WeightedIk:
             joint_velocity_prev: ``'qp'``: the joints' velocity of the tick that ended at
                 ``q_prev`` [rad/s] (its acceleration bound is taken around it). None: the
                 velocity this solver output with ``q_prev`` if it is one of its latest
-                ``VELOCITY_MEMORY`` outputs, else unknown (no acceleration bound this tick;
+                ``limits.VELOCITY_MEMORY`` outputs, else unknown (no acceleration bound this tick;
                 the position and velocity bounds stay). Ignored by ``'sr'``.
 
         Returns:
@@ -371,16 +369,20 @@ class WeightedIk:
         """
         w = self.weights
         qp = w.method == 'qp'
-        if qp:
-            velocity_prev = self._velocity_prev(q_prev, joint_velocity_prev)
+        key = q_prev.tobytes() if qp and isinstance(q_prev, np.ndarray) else None
         q_prev = self._check(q_prev, sample, dt)
         model, data = self._model, self._data
         if qp:
             joints_prev = q_prev[self._joint_q]
             lower, upper = tick_displacement_bounds(
-                joints_prev, velocity_prev, dt, self._position_lower, self._position_upper,
-                self._velocity_limit, w.acceleration_limit, w.braking_fraction)
-            self._lower, self._upper = joints_prev + lower, joints_prev + upper
+                joints_prev, self._velocity_memory.recall(key, joint_velocity_prev), dt,
+                self._position_lower, self._position_upper, self._velocity_limit,
+                w.acceleration_limit, w.braking_fraction)
+            # Absolute bounds of this tick, exactly inside the position limits (round-off).
+            self._lower = np.clip(joints_prev + lower, self._position_lower,
+                                  self._position_upper)
+            self._upper = np.clip(joints_prev + upper, self._position_lower,
+                                  self._position_upper)
             standing_still_ok = bool((lower <= 0.0).all() and (upper >= 0.0).all())
         elif w.velocity_limits:  # this tick's joint bounds: position and velocity limits
             joints_prev = q_prev[self._joint_q]
@@ -504,28 +506,9 @@ class WeightedIk:
         q.setflags(write=False)
         velocity.setflags(write=False)
         if qp:
-            memory = self._velocity_memory
-            if len(memory) >= VELOCITY_MEMORY:
-                del memory[next(iter(memory))]
-            memory[q.tobytes()] = (q[joint_q] - q_prev[joint_q]) / dt
+            self._velocity_memory.remember(q, (q[joint_q] - q_prev[joint_q]) / dt)
         return IkResult(q=q, v=velocity, iterations=iterations, residuals=residuals,
                         converged=bool(hard_ok))
-
-    def _velocity_prev(self, q_prev: np.ndarray,
-                       joint_velocity_prev: np.ndarray | None) -> np.ndarray | None:
-        """The joint velocity that ended at ``q_prev``: given, remembered, or None."""
-        if joint_velocity_prev is None:
-            key = np.asarray(q_prev, dtype=float).tobytes()
-            return self._velocity_memory.get(key)
-        try:
-            velocity = np.array(joint_velocity_prev, dtype=float).reshape(-1)
-        except (TypeError, ValueError) as exn:
-            raise IkError(f'joint_velocity_prev must be a vector of {len(self._joint_v)} '
-                          f'numbers, got {joint_velocity_prev!r}') from exn
-        if velocity.shape[0] != len(self._joint_v) or not np.isfinite(velocity).all():
-            raise IkError(f'joint_velocity_prev must have {len(self._joint_v)} finite entries, '
-                          f'got {velocity.tolist()}')
-        return velocity
 
     def _bounded_step(self, q: np.ndarray, step: np.ndarray) -> np.ndarray:
         """Clamp the joints that would cross a limit and re-solve the tasks with the others."""

@@ -27,9 +27,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from bcr_hop_planner.exceptions import IkError
+
 #: Relative shrink of the velocity bound, so that the output limiter (which compares with the
 #: URDF limit) never sees a round-off excess.
 VELOCITY_MARGIN = 1e-9
+#: Outputs of the latest ticks whose joint velocity a :class:`VelocityMemory` keeps.
+VELOCITY_MEMORY = 64
 
 
 def braking_speed(margin_rad: np.ndarray, deceleration: float, dt: float) -> np.ndarray:
@@ -59,7 +63,8 @@ def tick_displacement_bounds(joints_prev: np.ndarray, velocity_prev: np.ndarray 
         velocity_prev: Joint velocities of the previous tick [rad/s]; None: unknown (no
             acceleration bound this tick).
         dt: Tick period, > 0 [s].
-        position_lower, position_upper: URDF position limits [rad].
+        position_lower: URDF lower position limits [rad].
+        position_upper: URDF upper position limits [rad].
         velocity_limit: URDF velocity limits, > 0 [rad/s].
         acceleration_limit: a_max, > 0 [rad/s^2].
         braking_fraction: a_b / a_max, in (0, 1].
@@ -72,17 +77,20 @@ def tick_displacement_bounds(joints_prev: np.ndarray, velocity_prev: np.ndarray 
         deceleration = braking_fraction * acceleration_limit
         margin_up = position_upper - joints_prev
         margin_down = joints_prev - position_lower
-        upper = np.minimum(reach, dt * braking_speed(margin_up, deceleration, dt))
-        lower = -np.minimum(reach, dt * braking_speed(margin_down, deceleration, dt))
+        # (a huge dt: inf - inf = NaN braking speeds; the position margin bounds those)
+        upper = np.minimum(reach, np.nan_to_num(dt * braking_speed(margin_up, deceleration, dt),
+                                                nan=np.inf))
+        lower = -np.minimum(reach, np.nan_to_num(
+            dt * braking_speed(margin_down, deceleration, dt), nan=np.inf))
         upper = np.minimum(upper, np.maximum(margin_up, 0.0))
         lower = np.maximum(lower, np.minimum(-margin_down, 0.0))
-    # Outside a position limit: straight back to it (the safe interval is that one point).
-    above, below = margin_up < 0.0, margin_down < 0.0
-    upper[above] = lower[above] = margin_up[above]
-    upper[below] = lower[below] = -margin_down[below]
-    if velocity_prev is not None:
-        centre = np.asarray(velocity_prev) * dt
+        # Outside a position limit: straight back to it (the safe interval is that one point).
+        above, below = margin_up < 0.0, margin_down < 0.0
+        upper[above] = lower[above] = margin_up[above]
+        upper[below] = lower[below] = -margin_down[below]
+        centre = None if velocity_prev is None else np.asarray(velocity_prev) * dt
         change = acceleration_limit * dt * dt
+    if centre is not None and np.isfinite(change) and np.isfinite(centre).all():
         # The safe point nearest to the acceleration interval when they do not meet.
         new_lower = np.clip(centre - change, lower, upper)
         new_upper = np.clip(centre + change, lower, upper)
@@ -99,7 +107,8 @@ def solve_box_least_squares(hessian: np.ndarray, gradient: np.ndarray, bounded: 
         hessian: Symmetric positive-definite H, (n, n).
         gradient: g, (n,).
         bounded: Indices of the bounded variables, (m,).
-        lower, upper: Their bounds, (m,), ``lower <= upper``.
+        lower: Lower bounds of ``x[bounded]``, (m,).
+        upper: Upper bounds of ``x[bounded]``, (m,), ``lower <= upper``.
         unconstrained: ``H^-1 g`` (already solved by the caller), (n,).
         max_passes: Active-set passes, >= 1; the last iterate is clipped into the box.
 
@@ -139,3 +148,41 @@ def solve_box_least_squares(hessian: np.ndarray, gradient: np.ndarray, bounded: 
     values = np.clip(x[bounded], lower, upper)
     x[bounded] = values
     return x
+
+
+class VelocityMemory:
+    """The joint velocities of an IK's latest outputs, looked up by the output configuration.
+
+    A tick that starts from one of the IK's own latest outputs (bit for bit) gets the velocity
+    that output was reached with, so callers that chain ticks need not pass it.
+    """
+
+    def __init__(self, n_joints: int, size: int = VELOCITY_MEMORY) -> None:
+        """Start empty; keep at most ``size`` entries (the oldest goes first)."""
+        self._n_joints = n_joints
+        self._size = size
+        self._velocities: dict[bytes, np.ndarray] = {}
+
+    def remember(self, q: np.ndarray, joint_velocity: np.ndarray) -> None:
+        """Keep ``joint_velocity`` [rad/s] as the velocity that reached configuration ``q``."""
+        if len(self._velocities) >= self._size:
+            del self._velocities[next(iter(self._velocities))]
+        self._velocities[q.tobytes()] = joint_velocity
+
+    def recall(self, key: bytes | None, given: np.ndarray | None) -> np.ndarray | None:
+        """``given`` (validated) if not None, else the velocity kept for ``key`` (or None).
+
+        Raises:
+            IkError: ``given`` is not a finite vector with one entry per joint.
+        """
+        if given is None:
+            return None if key is None else self._velocities.get(key)
+        try:
+            velocity = np.array(given, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exn:
+            raise IkError(f'joint_velocity_prev must be a vector of {self._n_joints} numbers, '
+                          f'got {given!r}') from exn
+        if velocity.shape[0] != self._n_joints or not np.isfinite(velocity).all():
+            raise IkError(f'joint_velocity_prev must have {self._n_joints} finite entries, got '
+                          f'{velocity.tolist()}')
+        return velocity
