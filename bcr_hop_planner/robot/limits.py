@@ -25,6 +25,8 @@ variables that leave their box, release the clamped ones whose gradient points i
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bcr_hop_planner.exceptions import IkError
@@ -72,29 +74,42 @@ def tick_displacement_bounds(joints_prev: np.ndarray, velocity_prev: np.ndarray 
     Returns:
         ``(lower, upper)`` displacement bounds [rad], ``lower <= upper``.
     """
-    with np.errstate(over='ignore', invalid='ignore'):
+    deceleration = braking_fraction * acceleration_limit
+    braking_reach = deceleration * dt
+    margin_up = position_upper - joints_prev
+    margin_down = joints_prev - position_lower
+    if braking_reach * braking_reach < 1e300 and dt < 1e100:  # every tick of a controller
         reach = velocity_limit * (dt * (1.0 - VELOCITY_MARGIN))
-        deceleration = braking_fraction * acceleration_limit
-        margin_up = position_upper - joints_prev
-        margin_down = joints_prev - position_lower
-        # (a huge dt: inf - inf = NaN braking speeds; the position margin bounds those)
-        upper = np.minimum(reach, np.nan_to_num(dt * braking_speed(margin_up, deceleration, dt),
-                                                nan=np.inf))
-        lower = -np.minimum(reach, np.nan_to_num(
-            dt * braking_speed(margin_down, deceleration, dt), nan=np.inf))
-        upper = np.minimum(upper, np.maximum(margin_up, 0.0))
-        lower = np.maximum(lower, np.minimum(-margin_down, 0.0))
+        twice = 2.0 * deceleration
+        square = braking_reach * braking_reach
+        upper = np.minimum(reach, dt * (np.sqrt(square + twice * np.maximum(margin_up, 0.0))
+                                        - braking_reach))
+        lower = -np.minimum(reach, dt * (np.sqrt(square + twice * np.maximum(margin_down, 0.0))
+                                         - braking_reach))
+        change = acceleration_limit * dt * dt
+    else:  # a huge dt: inf - inf = NaN braking speeds; the position margins bound those
+        with np.errstate(over='ignore', invalid='ignore'):
+            reach = velocity_limit * (dt * (1.0 - VELOCITY_MARGIN))
+            upper = np.minimum(reach, np.nan_to_num(
+                dt * braking_speed(margin_up, deceleration, dt), nan=np.inf))
+            lower = -np.minimum(reach, np.nan_to_num(
+                dt * braking_speed(margin_down, deceleration, dt), nan=np.inf))
+            change = acceleration_limit * dt * dt
+    np.minimum(upper, np.maximum(margin_up, 0.0), out=upper)
+    np.maximum(lower, np.minimum(-margin_down, 0.0), out=lower)
+    if margin_up.min() < 0.0 or margin_down.min() < 0.0:
         # Outside a position limit: straight back to it (the safe interval is that one point).
         above, below = margin_up < 0.0, margin_down < 0.0
         upper[above] = lower[above] = margin_up[above]
         upper[below] = lower[below] = -margin_down[below]
-        centre = None if velocity_prev is None else np.asarray(velocity_prev) * dt
-        change = acceleration_limit * dt * dt
-    if centre is not None and np.isfinite(change) and np.isfinite(centre).all():
-        # The safe point nearest to the acceleration interval when they do not meet.
-        new_lower = np.clip(centre - change, lower, upper)
-        new_upper = np.clip(centre + change, lower, upper)
-        lower, upper = new_lower, new_upper
+    if velocity_prev is not None and math.isfinite(change):
+        with np.errstate(over='ignore', invalid='ignore'):
+            centre = np.asarray(velocity_prev) * dt
+        if np.isfinite(centre).all():
+            # The safe point nearest to the acceleration interval when they do not meet.
+            new_lower = np.clip(centre - change, lower, upper)
+            new_upper = np.clip(centre + change, lower, upper)
+            lower, upper = new_lower, new_upper
     return lower, upper
 
 
