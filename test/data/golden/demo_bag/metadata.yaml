@@ -11,11 +11,13 @@ rosbag2_bagfile_information:
       true\nhop.lift_height: 0.02\nhop.max_ground_change: 0.05\nhop.max_hop_distance:
       0.15\nhop.max_yaw_change: 0.8\nhop.q: [1.0, 2.0, 0.2, 0.1]\nhop.rkg_steps_per_phase:
       100\nhop.vertical_mode: default\nhop.z1: 0.27\nhop.z2: 0.28\nhop.zT: 0.27\n\
-      hop.zmp_margin: 0.005\nhop.zmp_mode: constrained\nik.angular_momentum: 3.0\n\
+      hop.zmp_margin: 0.005\nhop.zmp_mode: constrained\nik.acceleration_limit: 5000.0\n\
+      ik.active_set_passes: 12\nik.angular_momentum: 3.0\nik.braking_fraction: 0.5\n\
       ik.com: 10.0\nik.com_tolerance: 1.0e-06\nik.damping: 1.0e-06\nik.feet: 10.0\n\
-      ik.limit_passes: 3\nik.max_iterations: 4\nik.posture: 0.01\nik.soft_progress:
-      0.8\nik.soft_tolerance: 1.0e-06\nik.sole_tolerance: 1.0e-06\nik.step_tolerance:
-      1.0e-05\nik.trunk_attitude: 0.03\nlimit_output: true\nplan_ahead_s: 0.01\nrealtime_priority:
+      ik.limit_passes: 3\nik.max_iterations: 4\nik.method: qp\nik.posture: 0.01\n\
+      ik.soft_progress: 0.8\nik.soft_tolerance: 1.0e-06\nik.sole_tolerance: 1.0e-06\n\
+      ik.step_tolerance: 1.0e-05\nik.trunk_attitude: 0.03\nik.velocity_limits: false\n\
+      limit_output: true\nlookahead: true\nplan_ahead_s: 0.01\nrealtime_priority:
       0\nstart.com_height: 0.26\nstart.x: 0.0\nstart.y: 0.0\nstart.yaw: 0.0\ntiming_log_path:
       ''\nurdf_path: ''\nworld_frame: world\n"
     bcr_hop/recorded_by: bcr-hop demo
