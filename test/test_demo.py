@@ -25,15 +25,16 @@ ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = ROOT / 'test' / 'data' / 'golden' / 'demo_bag'
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
-# What the README claims for the demo (docs/readme_numbers.md, "demo: 6 chained hops"):
+# What the docs claim for the demo (docs/demo.md, the README's measured table):
 #: COM error at the end of each hop, planned and whole-body (IK), "<= 0.033 mm" [m]. The
 #: table prints it in mm to 3 decimals; the golden run prints 0.001/0.001 and 0.000/0.000.
 DEMO_COM_END_ERROR_M = 0.033e-3
 #: Planned ZMP inside the soles: "19.6-49.9 mm" [m] (the smallest margin over a hop's support).
 DEMO_MIN_ZMP_MARGIN_M = 19.6e-3
-#: Flight |L| of the demo hops with the default IK, "0.0035" (ik.velocity_limits off), to the
-#: 4 decimals the table prints [kg m^2/s].
-DEMO_MAX_FLIGHT_L = 0.00355
+#: Flight |L| of the demo hops with the default 'qp' IK (joint limits inside the solve): the
+#: turning hop's "0.0115", to the 4 decimals the table prints [kg m^2/s]. ('sr' through the
+#: output limiter gave 0.0035, with the published motion outside the URDF limits.)
+DEMO_MAX_FLIGHT_L = 0.01155
 CONTROL_PERIOD_S = 1.0 / 500.0    # the demo's control rate; the flight is counted in ticks
 
 
