@@ -90,15 +90,16 @@ def test_compute_lookahead_gives_the_ticks_own_tracking_across_the_hop_end(robot
                                 OutputLimiter(robot))
     assert [entry.t for entry in entries] == times
     assert [entry.key[0] for entry in entries] == ['plan'] * 3 + ['idle'] * 3
-    chain_ik, chain_q = tracker.q_ik, tracker.q
+    chain_ik, chain_q, chain_v = tracker.q_ik, tracker.q, tracker.ik_velocity
     for entry, t in zip(entries, times):  # the very function the tick calls, tick by tick
         sample = (plan.sample(t) if entry.key[0] == 'plan'
                   else standing_hold_sample(plan.end_start_state, FEET))
         own = compute_tracking(t, entry.key, sample, WeightedIk(robot, IkWeights()),
-                               OutputLimiter(robot), robot, chain_ik, chain_q, DT, 0)
+                               OutputLimiter(robot), robot, chain_ik, chain_q, DT, 0, chain_v)
         assert own.q.tobytes() == entry.q.tobytes() and own.v.tobytes() == entry.v.tobytes()
         assert entry.q_ik_in is chain_ik and entry.q_in is chain_q
-        chain_ik, chain_q = entry.q_ik, entry.q
+        assert entry.ik_velocity_in is chain_v
+        chain_ik, chain_q, chain_v = entry.q_ik, entry.q, entry.ik_velocity
     stopped = compute_lookahead(request, robot, WeightedIk(robot, IkWeights()),
                                 OutputLimiter(robot), should_stop=lambda: True)
     assert len(stopped) == 1

@@ -57,7 +57,8 @@ def test_compute_tracking_is_a_pure_function_of_its_arguments(robot, plan):
     outs = []
     for _ in range(2):  # a fresh solver and limiter each time: the same bits
         outs.append(compute_tracking(0.1, ('plan', 1, 0.0), sample, WeightedIk(robot, IkWeights()),
-                                     OutputLimiter(robot), robot, tracker.q_ik, tracker.q, DT, 0))
+                                     OutputLimiter(robot), robot, tracker.q_ik, tracker.q, DT, 0,
+                                     tracker.ik_velocity))
     a, b = outs
     for name in ('q_ik', 'q', 'v', 'positions', 'velocities'):
         assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
@@ -93,7 +94,7 @@ def test_track_does_not_move_the_chain_and_commit_does(robot, plan):
 
 
 class NonFiniteIk:
-    def solve(self, q_prev, sample, dt):
+    def solve(self, q_prev, sample, dt, joint_velocity_prev=None):
         return type('Result', (), {'q': np.full(q_prev.shape, np.nan),
                                    'v': np.zeros(len(q_prev) - 1)})()
 

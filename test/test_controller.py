@@ -161,7 +161,7 @@ def test_cancel_drops_the_queue_finishes_the_hop_in_flight_and_settles(robot):
 class FailingIk:
     """A plain test double: the IK raises on every call."""
 
-    def solve(self, q_prev, sample, dt):
+    def solve(self, q_prev, sample, dt, joint_velocity_prev=None):
         raise IkError('unreachable target (test double)')
 
 

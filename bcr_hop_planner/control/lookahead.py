@@ -221,8 +221,8 @@ def pack(entries: list) -> tuple:
     if not entries:
         return (np.zeros((0, 0)), [], [])
     first = entries[0]
-    nq, nv = first.q.shape[0], first.v.shape[0]
-    rows = np.empty((len(entries), _SCALARS + 2 * nq + nv))
+    nq, nv, nj = first.q.shape[0], first.v.shape[0], first.ik_velocity.shape[0]
+    rows = np.empty((len(entries), _SCALARS + 2 * nq + nv + nj))
     for row, entry in zip(rows, entries):
         row[0] = entry.t
         row[1] = entry.iterations
@@ -233,7 +233,8 @@ def pack(entries: list) -> tuple:
         row[6:_SCALARS] = [entry.residuals.get(name, np.nan) for name in RESIDUAL_NAMES]
         row[_SCALARS:_SCALARS + nq] = entry.q_ik
         row[_SCALARS + nq:_SCALARS + 2 * nq] = entry.q
-        row[_SCALARS + 2 * nq:] = entry.v
+        row[_SCALARS + 2 * nq:_SCALARS + 2 * nq + nv] = entry.v
+        row[_SCALARS + 2 * nq + nv:] = entry.ik_velocity
     return (rows, [entry.key for entry in entries], [entry.limit_message for entry in entries])
 
 
@@ -245,16 +246,17 @@ def unpack(packed: tuple, request: LookaheadRequest, robot: Any) -> list:
     rows, keys, messages = packed[:3]
     if not len(keys):
         return []
-    nq, nv = int(robot.nq), int(robot.nv)
-    block = np.array(rows[:, _SCALARS:_SCALARS + 2 * nq + nv])
+    nq, nv, nj = int(robot.nq), int(robot.nv), len(robot.joint_names)
+    block = np.array(rows[:, _SCALARS:_SCALARS + 2 * nq + nv + nj])
     block.setflags(write=False)
     q_iks, qs = block[:, :nq], block[:, nq:2 * nq]
     vs = block[:, 2 * nq:2 * nq + nv]
+    ik_vs = block[:, 2 * nq + nv:]
     positions = qs[:, np.asarray(robot.joint_q_indices)]
     velocities = vs[:, np.asarray(robot.joint_v_indices)]
     scalars = rows[:, :_SCALARS].tolist()
     entries = []
-    q_ik_in, q_in = request.q_ik, request.q
+    q_ik_in, q_in, ik_v_in = request.q_ik, request.q, request.ik_velocity
     serial, dt, limited = request.robot_serial, request.dt, request.limited
     for index, (key, message) in enumerate(zip(keys, messages)):
         values = scalars[index]
@@ -264,8 +266,8 @@ def unpack(packed: tuple, request: LookaheadRequest, robot: Any) -> list:
         entries.append(TrackedTick(
             values[0], key, serial, dt, limited, q_ik_in, q_in, None, int(values[1]),
             bool(values[2]), q_ik, q, vs[index], positions[index], velocities[index], message,
-            residuals, values[3], values[4], values[5]))
-        q_ik_in, q_in = q_ik, q
+            residuals, values[3], values[4], values[5], ik_v_in, ik_vs[index]))
+        q_ik_in, q_in, ik_v_in = q_ik, q, ik_vs[index]
     return entries
 
 

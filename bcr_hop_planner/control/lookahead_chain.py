@@ -75,6 +75,7 @@ class LookaheadRequest:
         limited: Whether the output limiter runs after the IK.
         q_ik: The IK's configuration at the tick before ``times[0]``.
         q: The published configuration at that tick.
+        ik_velocity: The IK's joint velocity at that tick [rad/s].
     """
 
     times: tuple[float, ...]
@@ -84,6 +85,7 @@ class LookaheadRequest:
     limited: bool
     q_ik: np.ndarray
     q: np.ndarray
+    ik_velocity: np.ndarray
 
 
 def compute_lookahead(request: LookaheadRequest, robot: Any, solver: Any, limiter: Any,
@@ -103,7 +105,7 @@ def compute_lookahead(request: LookaheadRequest, robot: Any, solver: Any, limite
         (the tick itself then computes and reports it) or ``should_stop()``.
     """
     entries: list[TrackedTick] = []
-    chain_ik, chain_q = request.q_ik, request.q
+    chain_ik, chain_q, chain_v = request.q_ik, request.q, request.ik_velocity
     segments = request.segments
     index = 0
     segment = segments[0]
@@ -126,11 +128,11 @@ def compute_lookahead(request: LookaheadRequest, robot: Any, solver: Any, limite
             sample = (segment.plan.sample(t - t0) if segment.plan is not None
                       else standing_hold_sample(segment.reference, segment.feet))
             entry = compute_tracking(t, key, sample, solver, limiter, robot, chain_ik,
-                                     chain_q, request.dt, request.robot_serial)
+                                     chain_q, request.dt, request.robot_serial, chain_v)
         except Exception:  # noqa: BLE001 - the tick itself will compute and report it
             break
         entries.append(entry)
-        chain_ik, chain_q = entry.q_ik, entry.q
+        chain_ik, chain_q, chain_v = entry.q_ik, entry.q, entry.ik_velocity
         if should_stop is not None and should_stop():
             break
     return entries
@@ -235,8 +237,10 @@ class LookaheadBuffer:
         if self._entries:
             tail = self._entries[-1]
             t_last, q_ik, q_pub, key = tail.t, tail.q_ik, tail.q, tail.key
+            ik_velocity = tail.ik_velocity
         else:
             t_last, q_ik, q_pub = last_t, tracker.q_ik, tracker.q
+            ik_velocity = tracker.ik_velocity
             key = hops.segment_key()
         times = tuple(float(t) for t in times if t > t_last)
         if not times or tracker.pending_robot is not None:
@@ -246,7 +250,8 @@ class LookaheadBuffer:
             return None
         return LookaheadRequest(times=times, segments=segments,
                                 robot_serial=tracker.robot_serial, dt=dt,
-                                limited=tracker.limiter is not None, q_ik=q_ik, q=q_pub)
+                                limited=tracker.limiter is not None, q_ik=q_ik, q=q_pub,
+                                ik_velocity=ik_velocity)
 
     def add(self, entries: Sequence[Any], last_t: float, tracker: Tracker) -> int:
         """Keep the entries that continue the chain; how many.
@@ -264,10 +269,12 @@ class LookaheadBuffer:
         if self._entries:
             tail = self._entries[-1]
             chained = (same_configuration(first.q_ik_in, tail.q_ik)
-                       and same_configuration(first.q_in, tail.q))
+                       and same_configuration(first.q_in, tail.q)
+                       and same_configuration(first.ik_velocity_in, tail.ik_velocity))
         else:
             chained = (same_configuration(first.q_ik_in, tracker.q_ik)
-                       and same_configuration(first.q_in, tracker.q))
+                       and same_configuration(first.q_in, tracker.q)
+                       and same_configuration(first.ik_velocity_in, tracker.ik_velocity))
         if not chained or first.robot_serial != tracker.robot_serial:
             return 0
         self._entries.extend(entries)

@@ -60,20 +60,22 @@ class TrackedTick:
 
     A plain slotted class (built for every tick, also by ``lookahead.unpack``); never mutated.
     ``q_ik_in`` / ``q_in`` are the chain it continues (the IK's and the published
-    configurations at the tick before), ``key`` names the segment it tracks (see
-    :meth:`~bcr_hop_planner.control.sequencer.HopSequencer.segment_key`).
+    configurations at the tick before), ``ik_velocity_in`` the IK's joint velocity that reached
+    ``q_ik_in`` (the IK bounds each joint's acceleration around it), ``key`` names the segment it
+    tracks (see :meth:`~bcr_hop_planner.control.sequencer.HopSequencer.segment_key`).
     """
 
     __slots__ = ('t', 'key', 'robot_serial', 'dt', 'limited', 'q_ik_in', 'q_in', 'sample',
                  'iterations', 'converged', 'q_ik', 'q', 'v', 'positions', 'velocities',
-                 'limit_message', 'residuals', 'residual', 'margin', 'ik_s')
+                 'limit_message', 'residuals', 'residual', 'margin', 'ik_s', 'ik_velocity_in',
+                 'ik_velocity')
 
     def __init__(self, t: float, key: Any, robot_serial: int, dt: float, limited: bool,
                  q_ik_in: np.ndarray, q_in: np.ndarray, sample: Optional[PlanSample],
                  iterations: int, converged: bool, q_ik: np.ndarray, q: np.ndarray,
                  v: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
                  limit_message: str, residuals: dict, residual: float, margin: float,
-                 ik_s: float) -> None:
+                 ik_s: float, ik_velocity_in: np.ndarray, ik_velocity: np.ndarray) -> None:
         self.t = t  # tick time [s]
         self.key = key  # ('plan', serial, plan_t0) or ('idle', reference serial, feet)
         self.robot_serial = robot_serial
@@ -94,6 +96,8 @@ class TrackedTick:
         self.residual = residual
         self.margin = margin
         self.ik_s = ik_s
+        self.ik_velocity_in = ik_velocity_in  # the IK's joint velocity at the tick before
+        self.ik_velocity = ik_velocity  # the IK's joint velocity of this tick [rad/s]
 
 
 class _TrackingError(BcrError):
@@ -102,7 +106,8 @@ class _TrackingError(BcrError):
 
 def compute_tracking(t: float, key: Any, sample: PlanSample, solver: Any, limiter: Any,
                      robot: Any, q_ik_prev: np.ndarray, q_prev: np.ndarray,
-                     dt: float, robot_serial: int) -> TrackedTick:
+                     dt: float, robot_serial: int,
+                     ik_velocity_prev: np.ndarray) -> TrackedTick:
     """The IK from the IK's previous solution, then the limiter from the published one.
 
     The IK tracks the plan from its own previous solution; the limiter then moves the
@@ -114,7 +119,7 @@ def compute_tracking(t: float, key: Any, sample: PlanSample, solver: Any, limite
         Exception: Whatever the IK or the limiter raised, or ``_TrackingError``.
     """
     began = time.perf_counter()
-    result = solver.solve(q_ik_prev, sample, dt)
+    result = solver.solve(q_ik_prev, sample, dt, joint_velocity_prev=ik_velocity_prev)
     q = np.array(result.q, dtype=float)
     v = np.array(result.v, dtype=float)
     nv = int(robot.nv)
@@ -124,6 +129,8 @@ def compute_tracking(t: float, key: Any, sample: PlanSample, solver: Any, limite
     if not (np.isfinite(q).all() and np.isfinite(v).all()):
         raise _TrackingError('IK returned a non-finite configuration')
     q_ik = q
+    ik_velocity = v[np.asarray(robot.joint_v_indices)]
+    ik_velocity.setflags(write=False)
     limit_message = ''
     if limiter is not None:
         # v: of the published step (from the published q, not from the IK's)
@@ -147,7 +154,8 @@ def compute_tracking(t: float, key: Any, sample: PlanSample, solver: Any, limite
                        q=q, v=v, positions=positions, velocities=velocities,
                        limit_message=limit_message, residuals=residuals,
                        residual=max(tracked) if tracked else float('nan'), margin=margin,
-                       ik_s=time.perf_counter() - began)
+                       ik_s=time.perf_counter() - began, ik_velocity_in=ik_velocity_prev,
+                       ik_velocity=ik_velocity)
 
 
 def same_configuration(a: np.ndarray, b: np.ndarray) -> bool:
@@ -182,6 +190,7 @@ class Tracker:
         self.limiter = limiter
         self.q = q0  # the last published configuration (read-only)
         self.q_ik = q0  # the IK's own state (differs from q only when the limiter acted)
+        self.ik_velocity = _at_rest(robot)  # the IK's joint velocity that reached q_ik
         self.nv = int(robot.nv)
         self.robot_serial = 0  # changes whenever another robot model is adopted
         self.pending_robot: Any = None  # adopted at the next tick with no hop in flight
@@ -195,18 +204,20 @@ class Tracker:
             Exception: Whatever the IK or the limiter raised (see :func:`compute_tracking`).
         """
         return compute_tracking(t, None, sample, self.ik, self.limiter, self.robot,
-                                self.q_ik, self.q, dt, self.robot_serial)
+                                self.q_ik, self.q, dt, self.robot_serial, self.ik_velocity)
 
     def commit(self, entry: TrackedTick, sample: PlanSample) -> None:
         """Make ``entry`` (tracking ``sample``) the published posture and the chain's end."""
         self.q = entry.q
         self.q_ik = entry.q_ik
+        self.ik_velocity = entry.ik_velocity
         self.last_safe_sample = sample
 
     def continues(self, entry: TrackedTick) -> bool:
         """Whether ``entry`` starts from this chain's end with this robot and limiter."""
         return (same_configuration(entry.q_ik_in, self.q_ik)
                 and same_configuration(entry.q_in, self.q)
+                and same_configuration(entry.ik_velocity_in, self.ik_velocity)
                 and entry.robot_serial == self.robot_serial
                 and entry.limited == (self.limiter is not None))
 
@@ -236,6 +247,7 @@ class Tracker:
         self.robot, self.ik, self.q, self.nv = robot, solver, q0, int(robot.nv)
         self.robot_serial = next(self._serials)
         self.q_ik = q0
+        self.ik_velocity = _at_rest(robot)
         self.limiter = limiter
         self.last_safe_sample = None
         return ''
@@ -272,6 +284,13 @@ def carried_configuration(robot: Any, previous: Any, q_previous: np.ndarray) -> 
     joints = np.clip(np.asarray(previous.joint_positions(q_previous), dtype=float),
                      robot.joint_position_lower, robot.joint_position_upper)
     return np.array(robot.configuration_from_joints(base, joints), dtype=float)
+
+
+def _at_rest(robot: Any) -> np.ndarray:
+    """Zero joint velocities (read-only): the chain's start, from rest."""
+    velocity = np.zeros(len(robot.joint_names))
+    velocity.setflags(write=False)
+    return velocity
 
 
 def _limiter(robot: Any) -> Any:
