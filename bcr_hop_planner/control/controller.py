@@ -45,11 +45,13 @@ from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
+from bcr_hop_planner.control.contact import ContactMonitor, ContactSettings
 from bcr_hop_planner.control.intake import GoalIntake, PendingInput
 from bcr_hop_planner.control.interface import ControllerSettings, Rejection, TickOutput
 from bcr_hop_planner.control.lookahead_chain import (compute_lookahead, LookaheadBuffer,
                                                      LookaheadRequest)
 from bcr_hop_planner.control.sequencer import HopSequencer
+from bcr_hop_planner.control.touchdown import TouchdownSwitch
 from bcr_hop_planner.control.tracking import Tracker, zmp_margin
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.planning.config import (ComState, FootGeometry, HopGoal, HopParams,
@@ -75,6 +77,8 @@ class HopController:
             returns an object whose ``result()`` waits for and returns its value, e.g.
             ``concurrent.futures.ThreadPoolExecutor(1).submit``; None runs it at once in the
             tick. The outputs do not depend on it (see the module docstring).
+        contact: Thresholds of the measured sole contacts (:meth:`push_contact`); without
+            contact measurements the hops follow the plan's timing.
 
     Raises:
         ConfigError: A bad argument (named in the message).
@@ -85,7 +89,8 @@ class HopController:
                  feet: FootGeometry = FootGeometry(),
                  settings: ControllerSettings = ControllerSettings(),
                  start: Optional[StartState] = None, ik_weights: Any = None,
-                 plan_runner: Optional[Callable[[Callable[[], Any]], Any]] = None) -> None:
+                 plan_runner: Optional[Callable[[Callable[[], Any]], Any]] = None,
+                 contact: ContactSettings = ContactSettings()) -> None:
         if not isinstance(params, HopParams):
             raise ConfigError(f'params must be a HopParams, got {type(params).__name__}')
         if not isinstance(feet, FootGeometry):
@@ -102,12 +107,14 @@ class HopController:
         weights = IkWeights() if ik_weights is None else ik_weights
         serials = count(1)  # one serial per plan launched or robot model adopted
         tracker = Tracker(robot, weights, start, settings.limit_output, serials)
+        monitor = ContactMonitor(float(robot.mass) * params.gravity, contact)
         # Instance attributes
         self._settings = settings
         self._intake = GoalIntake(settings)
         self._hops = HopSequencer(params, feet, settings, start, plan_runner, serials)
         self._tracker = tracker
         self._ahead = LookaheadBuffer()
+        self._touchdown = TouchdownSwitch(monitor, serials)
         self._last_t = -math.inf
 
     # ------------------------------------------------------------------ inputs
@@ -130,6 +137,24 @@ class HopController:
         never be seen); at most ``MAX_PENDING_ESTIMATES`` wait (then the new one is ignored).
         """
         self._intake.push_com_estimate(com, stamp_s)
+
+    def push_contact(self, side: str, stamp_s: float, force_z_n: float) -> None:
+        """Give a measured normal force of a sole (``'left'``/``'right'``) [N] at ``stamp_s``.
+
+        Fresh forces of both soles make the hops follow the measured lift-off and touchdown
+        (:mod:`bcr_hop_planner.control.touchdown`).
+
+        Raises:
+            ConfigError: Unknown side, or a non-finite force or stamp.
+        """
+        self._touchdown.monitor.push(side, float(stamp_s), float(force_z_n))
+
+    @property
+    def contact_counts(self) -> dict[str, int]:
+        """Measured touchdowns, touchdowns assumed after waiting, failed lift-offs."""
+        switch = self._touchdown
+        return {'touchdowns': switch.touchdowns, 'late_timeouts': switch.late_timeouts,
+                'liftoff_failures': switch.liftoff_failures}
 
     def reject(self, t: float, reason: str, message: str,
                goal: Optional[HopGoal] = None) -> Rejection:
@@ -303,11 +328,16 @@ class HopController:
                                       str(exn), rejections)
         self._last_t = t
         new_plan = False
+        contact_event = ''
         try:
             intake.take_due(t, self._com_reference(), hops.launched, rejections)
             estimate_error = intake.take_estimate_error()
             if estimate_error:
                 errors.append(estimate_error)
+            goal = hops.plan.goal if hops.plan is not None else None
+            contact_event, reason = self._touchdown.update(t, hops, intake.fresh_estimate(t))
+            if reason:
+                rejections.append(intake.reject(t, reason, contact_event, goal))
             if hops.hop_ends(t):
                 hops.finish_hop()
             if hops.plan is None:
@@ -331,7 +361,7 @@ class HopController:
         except Exception as exn:  # noqa: BLE001 - the controller must never raise
             errors.append(f'{type(exn).__name__}: {exn}')
             return self._fault_output(t, '; '.join(errors), rejections)
-        return self._track(t, sample, new_plan, errors, rejections, entry)
+        return self._track(t, sample, new_plan, errors, rejections, entry, contact_event)
 
     # ------------------------------------------------------------------ lookahead
     @property
@@ -397,7 +427,8 @@ class HopController:
         return failure is None
 
     def _track(self, t: float, sample: PlanSample, new_plan: bool, errors: list[str],
-               rejections: list[Rejection], entry: Any = None) -> TickOutput:
+               rejections: list[Rejection], entry: Any = None,
+               contact_event: str = '') -> TickOutput:
         ahead = entry is not None
         if entry is None:
             began = time.perf_counter()
@@ -415,7 +446,8 @@ class HopController:
             new_plan=new_plan, zmp_margin_m=entry.margin, ik_residual=entry.residual,
             ik_residuals=entry.residuals, ik_converged=entry.converged,
             ik_iterations=entry.iterations, ik_compute_s=entry.ik_s,
-            limit_message=entry.limit_message, ik_from_lookahead=ahead)
+            limit_message=entry.limit_message, ik_from_lookahead=ahead,
+            contact_event=contact_event)
 
     def _fault_output(self, t: float, error: str, rejections: list[Rejection],
                       ik_s: float = float('nan')) -> TickOutput:

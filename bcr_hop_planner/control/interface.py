@@ -22,7 +22,8 @@ from bcr_hop_planner.planning.config import HopGoal
 from bcr_hop_planner.planning.sample import PlanSample
 
 # Reasons a goal can be rejected (keys of HopController.rejection_counts).
-REJECTION_REASONS = ('queue_full', 'infeasible', 'invalid', 'model', 'internal')
+REJECTION_REASONS = ('queue_full', 'infeasible', 'invalid', 'model', 'internal',
+                     'liftoff_failed')
 # Tolerance of the hop-end test, so that tick times like k * 0.002 end a hop on its tick [s].
 TIME_EPSILON_S = 1e-9
 # What the controller is doing at a tick.
@@ -146,6 +147,8 @@ class TickOutput:
         limit_message: What the output limiter changed ('' if nothing, or limiter off).
         ik_from_lookahead: The IK and limiter of this tick were computed ahead (see
             :meth:`HopController.lookahead_request`; bit-identical either way).
+        contact_event: What the measured sole forces changed at this tick ('' if nothing):
+            a touchdown and the landing replanned, a late touchdown, a failed lift-off.
     """
 
     t: float
@@ -178,3 +181,4 @@ class TickOutput:
     rejections: tuple[Rejection, ...] = field(default_factory=tuple)
     limit_message: str = ''
     ik_from_lookahead: bool = False
+    contact_event: str = ''

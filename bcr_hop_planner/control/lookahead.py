@@ -161,6 +161,8 @@ class LookaheadProcess:
         plans = []
         segments = []
         for segment in request.segments:
+            if getattr(segment.plan, 'original', None) is not None:
+                return False  # a hop replanned on contact: not a plan_hop the child can redo
             if segment.plan is not None or segment.inputs is not None:
                 if segment.serial not in self._plans:
                     plan = segment.plan
