@@ -26,6 +26,7 @@ from bcr_hop_planner.ros import params as rm_params
 from bcr_hop_planner.planning.config import HopParams
 from bcr_hop_planner.exceptions import BcrError
 from bcr_hop_planner.ros.node import HopPlannerNode
+from bcr_hop_planner.ros.publishing import diagnostics
 from bcr_hop_planner.robot.model import default_robot, default_urdf_path
 
 T0_NS = 5_000_000_000
@@ -153,7 +154,7 @@ def test_a_malformed_robot_description_is_rejected_and_the_model_kept(context):
         run.step(2)
         assert run.node.controller.robot is original
         assert tuple(run.joint_states[-1].name) == default_robot().joint_names
-        assert 'robot_description rejected' in run.node._last_error
+        assert 'robot_description rejected' in run.node.status.last_error
         with open(default_urdf_path(), encoding='utf-8') as stream:
             run.send(publisher, String(data=stream.read()), 'robot_description')
         run.step(2)
@@ -252,7 +253,7 @@ def test_output_safety_is_on_by_default_and_can_be_switched_off(context):
 
 
 def test_the_gated_plan_worker_parks_while_held_and_waiting_for_it_opens_the_gate():
-    from bcr_hop_planner.ros.node import _GatedFuture, PlanWorker
+    from bcr_hop_planner.ros.scheduling import GatedFuture, PlanWorker
     worker = PlanWorker(gated=True)
     steps: list[int] = []
     started = threading.Event()
@@ -266,7 +267,7 @@ def test_the_gated_plan_worker_parks_while_held_and_waiting_for_it_opens_the_gat
 
     try:
         worker.hold()
-        future = _GatedFuture(worker.submit(job), worker)
+        future = GatedFuture(worker.submit(job), worker)
         time.sleep(0.05)
         assert len(steps) <= 1  # parked at its first call
         worker.release()
@@ -299,7 +300,8 @@ def test_in_wall_clock_mode_the_gated_plan_worker_plans_the_hops(context):
         assert sum(node.controller.rejection_counts.values()) == 0
         # launched by the control thread: each plan, then its display polylines
         assert runs == ['bcr_control'] * 4
-        assert node._trajectories is None or node._trajectories[0].shape == (60, 3)
+        trajectories = node._publisher.trajectories
+        assert trajectories is None or trajectories[0].shape == (60, 3)
     finally:
         node.destroy_node()
 
@@ -352,8 +354,9 @@ def test_in_wall_clock_mode_the_lookahead_process_computes_most_ticks(context):
         assert node.controller.lookahead_hits > 0.5 * hop_ticks, (node.controller.lookahead_hits,
                                                                   hop_ticks)
         with node._lock:
-            out = node.controller.step(node._controller_time(node.last_tick_stamp_ns) + 1.0)
-        values = {kv.key: kv.value for kv in node._diagnostics(out, 0).status[0].values}
+            out = node.controller.step(node.clock.controller_time(node.last_tick_stamp_ns) + 1.0)
+        message = diagnostics(out, 0, node.diagnostic_values(out), node.status)
+        values = {kv.key: kv.value for kv in message.status[0].values}
         assert values['lookahead'] == 'running'
         assert int(values['ticks_from_lookahead']) == node.controller.lookahead_hits
     finally:
@@ -372,7 +375,7 @@ def test_if_the_lookahead_process_dies_the_ticks_compute_their_ik_and_say_so(con
         _hop_in_wall_clock(node, 2)
         assert node.ticks - ticks0 >= 2 * HopParams().T * 200
         assert node.controller.lookahead_hits == hits0
-        assert node._lookahead.state == 'stopped (exit code -9)' and node._lookahead_stopped
+        assert node._lookahead.state == 'stopped (exit code -9)' and node._lookahead_feed.stopped
     finally:
         node.destroy_node()
 
@@ -407,11 +410,11 @@ def test_a_stalled_lookahead_process_is_reported_and_the_ticks_go_on_until_it_an
             time.sleep(0.3)
             assert node.ticks - ticks0 >= 200 * 1.0  # the ticks went on, computing their IK
             assert node.controller.lookahead_hits - hits0 < 40  # (what was computed before)
-            assert node._lookahead_stall_logged
+            assert node._lookahead_feed.stall_logged
         finally:
             os.kill(process.pid, signal.SIGCONT)
         _hop_in_wall_clock(node, 2)  # answers again: hits resume
-        assert process.state == 'running' and not node._lookahead_stall_logged
+        assert process.state == 'running' and not node._lookahead_feed.stall_logged
         assert node.controller.lookahead_hits - hits0 > 50
     finally:
         node.destroy_node()
@@ -444,7 +447,7 @@ def test_the_gated_plan_worker_never_parks_holding_a_future_lock():
     """Regression (a deadlock in a 1 kHz soak after 92 s): a worker job waiting on a future
     while the gate closes must not park inside Future.result() holding the future's lock, or
     the control thread's Future.done() on it blocks for ever."""
-    from bcr_hop_planner.ros.node import PlanWorker
+    from bcr_hop_planner.ros.scheduling import PlanWorker
     worker = PlanWorker(gated=True)
     worker.start()
     first = worker.submit(lambda: 'plan')
@@ -471,7 +474,7 @@ def test_the_gated_plan_worker_never_parks_holding_a_future_lock():
 def test_the_plan_worker_reports_a_refused_real_time_priority():
     """A priority the OS refuses (200 is out of range everywhere) comes back as a reason, which
     the node logs as a warning; the worker runs on without it."""
-    from bcr_hop_planner.ros.node import PlanWorker
+    from bcr_hop_planner.ros.scheduling import PlanWorker
     worker = PlanWorker(gated=True)
     try:
         assert 'plan worker: SCHED_FIFO 200 refused' in worker.start(200)

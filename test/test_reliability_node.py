@@ -305,7 +305,7 @@ def test_malformed_robot_descriptions_are_rejected_and_the_model_kept(run):
         run.send(run.description, String(data=text), 'robot_description')
         run.step(2)
         assert run.node.controller.robot is original, name
-        assert 'robot_description rejected' in run.node._last_error, name
+        assert 'robot_description rejected' in run.node.status.last_error, name
         assert tuple(run.joint_states[-1].name) == ROBOT.joint_names
     run.step(12)
     assert 'robot_description rejected' in run.values()['last_error']

@@ -1,0 +1,221 @@
+"""``planner_node``'s inputs: goals and COM estimates into the controller.
+
+Sim time: subscription callbacks (the lockstep drivers wait for ``received_counts``). Wall
+clock: polled by the control thread (:class:`Intake` ``poll_*``), not callbacks: an estimator
+at several kHz or a flood of goals would otherwise keep the executor thread, and the GIL the
+ticks need, busy. The polled subscriptions belong to a reader node of their own, kept out of
+the executor's wait set; their topics are resolved by the planner node, so remappings apply.
+
+Inputs are applied at the first tick with ``t_k >= header.stamp`` (zero stamp: the next tick).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any, Callable, Optional
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
+
+from geometry_msgs.msg import PoseArray, PoseStamped
+from nav_msgs.msg import Odometry
+
+from bcr_hop_planner.exceptions import BcrError
+from bcr_hop_planner.ros import messages as ros_messages
+from bcr_hop_planner.ros.publishing import NodeStatus
+from bcr_hop_planner.ros.scheduling import NS_PER_S, TickClock
+
+MAX_FUTURE_STAMP_S = 10.0  # inputs stamped further ahead than this are applied at once [s]
+
+
+class Intake:
+    """Converts goals and COM estimates, stamps them on the tick clock, queues or rejects them.
+
+    Args:
+        controller: The node's ``HopController``.
+        lock: The lock guarding ``controller``.
+        frame: World frame id the inputs must be in.
+        clock: The node's tick clock.
+        status: The node's status (rejections and input errors are recorded there).
+        received_counts: Messages taken in per subscription (counted here).
+        log: ``log(level, key, text)``, throttled per key.
+    """
+
+    def __init__(self, controller: Any, lock: threading.Lock, frame: str, clock: TickClock,
+                 status: NodeStatus, received_counts: dict[str, int],
+                 log: Callable[..., None]) -> None:
+        self._controller = controller
+        self._lock = lock
+        self._frame = frame
+        self._clock = clock
+        self._status = status
+        self._counts = received_counts
+        self._log = log
+        self._reader: Optional[Node] = None
+        self._com_subscription: Any = None
+        self._goal_subscriptions: list = []
+
+    def subscribe(self, node: Node, polled: bool, goal_qos: QoSProfile) -> None:
+        """Create the ``com_state``, ``hop_goal`` and ``hop_goals`` subscriptions of ``node``.
+
+        Args:
+            node: The planner node.
+            polled: Wall clock: polled by the control thread from a reader node of their own.
+            goal_qos: QoS of the goal subscriptions.
+        """
+        goals = ((PoseStamped, 'hop_goal', self.hop_goal), (PoseArray, 'hop_goals',
+                                                            self.hop_goals))
+        if not polled:
+            node.create_subscription(Odometry, 'com_state', self.com_state,
+                                     qos_profile_sensor_data)
+            for msg_type, topic, handle in goals:
+                node.create_subscription(msg_type, topic, handle, goal_qos)
+            return
+        self._reader = rclpy.create_node(
+            f'{node.get_name()}_com_reader', context=node.context, use_global_arguments=False,
+            enable_rosout=False, start_parameter_services=False)
+        # the newest COM sample only (depth 1)
+        self._com_subscription = self._reader.create_subscription(
+            Odometry, node.resolve_topic_name('com_state'), _ignore,
+            QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.BEST_EFFORT))
+        # Goals within a time budget in the slack; reliable KEEP_ALL: what is not taken yet
+        # waits in DDS, and the sender is throttled by flow control.
+        for msg_type, topic, handle in goals:
+            subscription = self._reader.create_subscription(
+                msg_type, node.resolve_topic_name(topic), _ignore, goal_qos)
+            self._goal_subscriptions.append((subscription, msg_type, handle))
+
+    def close(self) -> None:
+        """Destroy the reader node (wall clock)."""
+        if self._reader is not None:
+            self._reader.destroy_node()
+            self._reader = None
+
+    def input_time(self, stamp_ns: int) -> Optional[float]:
+        """Controller time of an input stamp, or None (= the next tick).
+
+        None for a zero stamp, before the first tick, or more than ``MAX_FUTURE_STAMP_S`` ahead
+        of the last tick (a stamp from another clock, e.g. wall time sent to a sim-time node).
+        """
+        clock = self._clock
+        if stamp_ns == 0 or clock.t0_ns is None:
+            return None
+        now_ns = clock.last_tick_stamp_ns if clock.last_tick_stamp_ns is not None \
+            else clock.t0_ns
+        if stamp_ns - now_ns > MAX_FUTURE_STAMP_S * NS_PER_S:
+            self._log(
+                'warning', 'future_stamp',
+                f'input stamped {(stamp_ns - now_ns) / NS_PER_S:.1f} s ahead of the node clock '
+                f'(another clock?): applied at the next tick', 5.0)
+            return None
+        return clock.controller_time(stamp_ns)
+
+    # ------------------------------------------------------------------ COM state
+    def com_state(self, msg: Odometry) -> None:
+        """Take in a COM estimate (applied at the first tick at or after its stamp)."""
+        with self._lock:
+            self._take_com_state(msg)
+        self._counts['com_state'] += 1
+
+    def _take_com_state(self, msg: Odometry) -> None:
+        try:
+            com, stamp_ns = ros_messages.com_state_from_odometry(msg, self._frame)
+        except BcrError as exn:
+            self._log('warning', 'com_state', f'com_state ignored: {exn}')
+            self._status.last_error = f'com_state ignored: {exn}'
+        else:
+            self._controller.push_com_estimate(com, self.input_time(stamp_ns))
+
+    def poll_com_state(self) -> None:
+        """Wall clock: take the newest com_state sample, if any (call with the lock held)."""
+        if self._com_subscription is None:
+            return
+        latest = None
+        with self._com_subscription.handle:
+            while True:
+                taken = self._com_subscription.handle.take_message(Odometry, False)
+                if taken is None:
+                    break
+                latest = taken[0]
+                self._counts['com_state'] += 1
+        if latest is not None:
+            self._take_com_state(latest)
+
+    # ------------------------------------------------------------------ goals
+    def poll_goals(self, deadline_ns: int, force: bool = False) -> int:
+        """Wall clock: take in the goals waiting until ``deadline_ns``.
+
+        With ``force``, one at least, whatever the time: goals never wait for ever, however
+        busy the node is.
+
+        Returns:
+            The number of messages taken.
+        """
+        taken = 0
+        for subscription, msg_type, handle in self._goal_subscriptions:
+            while (force and taken == 0) or time.monotonic_ns() < deadline_ns:
+                with subscription.handle:
+                    message = subscription.handle.take_message(msg_type, False)
+                if message is None:
+                    break
+                handle(message[0])
+                taken += 1
+        return taken
+
+    def hop_goal(self, msg: PoseStamped) -> None:
+        """Queue one goal."""
+        self._take_goals('hop_goal', 1, lambda: ros_messages.goal_from_pose_stamped(
+            msg, self._frame), self._controller.push_goal)
+
+    def hop_goals(self, msg: PoseArray) -> None:
+        """Queue a sequence of goals (all or nothing if one pose is malformed)."""
+        self._take_goals('hop_goals', len(msg.poses), lambda: ros_messages.goals_from_pose_array(
+            msg, self._frame), self._controller.push_goals)
+
+    def _take_goals(self, topic: str, count: int, convert: Callable[[], tuple[Any, int]],
+                    push: Callable[[Any, Optional[float]], None]) -> None:
+        """Queue the ``count`` goals of one message (``convert()``: goals, stamp), or reject.
+
+        A full queue rejects them without converting them (cheap in a flood).
+        """
+        if self._controller.free_goal_slots <= 0 and count:
+            self._reject_queue_full(topic, count)
+        else:
+            try:
+                goals, stamp_ns = convert()
+            except BcrError as exn:
+                self._reject_input(topic, exn)
+            else:
+                with self._lock:
+                    push(goals, self.input_time(stamp_ns))
+        self._counts[topic] += 1
+
+    def _reject_queue_full(self, topic: str, count: int) -> None:
+        """Count goals refused because the queue is full without converting them (floods)."""
+        controller = self._controller
+        with self._lock:
+            t = self._clock.last_tick_time()
+            for _ in range(count):
+                rejection = controller.reject(
+                    t, 'queue_full', f'goal queue is full (goal_queue_size='
+                    f'{controller.settings.goal_queue_size}); {topic} goal rejected '
+                    f'(newest dropped)')
+        self._rejected(rejection)
+
+    def _reject_input(self, topic: str, exn: BcrError) -> None:
+        with self._lock:
+            rejection = self._controller.reject(self._clock.last_tick_time(), 'invalid',
+                                                f'{topic}: {exn}')
+        self._rejected(rejection)
+
+    def _rejected(self, rejection: Any) -> None:
+        self._status.rejected(rejection, self._clock.last_tick_stamp_ns)
+        self._log('warning', 'rejection',
+                  f'goal rejected ({rejection.reason}): {rejection.message}')
+
+
+def _ignore(msg: Any) -> None:
+    """Callback of the polled subscriptions (never called: not in an executor)."""
