@@ -20,6 +20,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from bcr_hop_planner.ros import messages as rm
 from bcr_hop_planner.cli.goal import parse_sequence
 from bcr_hop_planner.exceptions import ConfigError
+from bcr_hop_planner.ros.params import PARAMETER_SPECS
 from bcr_hop_planner.robot.model import default_robot
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -156,3 +157,15 @@ def test_a_bad_parameter_stops_the_node_at_start_with_the_reason():
          '-p', 'hop.T2:=0.1'], env=node_environment(), capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert 'T2' in result.stdout and 'T1' in result.stdout
+
+
+def test_planner_node_help_prints_every_parameter_and_starts_no_node():
+    result = subprocess.run([os.path.join(BIN, 'planner_node'), '--help'], env=node_environment(),
+                            capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith('usage: planner_node')
+    words = ' '.join(result.stdout.split())
+    for spec in PARAMETER_SPECS:
+        assert f'\n  {spec.name} = {spec.default!r} [{spec.unit}' in result.stdout, spec.name
+        assert ' '.join(spec.description.split()) in words, spec.name
+    assert '[planner_node]' not in result.stdout + result.stderr  # no node, no log line

@@ -28,6 +28,7 @@ from __future__ import annotations
 import gc
 import math
 import sys
+import textwrap
 import threading
 import time
 from typing import Any, Optional
@@ -413,8 +414,36 @@ def _warm_up_planner(config: ros_params.NodeConfig) -> None:
         pass
 
 
+def usage() -> str:
+    """The ``planner_node --help`` text: how to start it, then every parameter.
+
+    Names, defaults, units and descriptions come from the parameter specs
+    (:data:`bcr_hop_planner.ros.params.PARAMETER_SPECS`), as in ``config/planner.yaml``.
+    """
+    lines = ['usage: planner_node [-h] [--ros-args [-p NAME:=VALUE] [--params-file FILE] ...]',
+             '', 'The BCR hop planner node: hop goals and COM estimates in, joint commands out '
+             '(topics: msg_docs/).', '',
+             'parameters (NAME = DEFAULT [UNIT], "restart" if read-only):']
+    for spec in ros_params.PARAMETER_SPECS:
+        restart = ', restart' if spec.read_only else ''
+        lines.append(f'  {spec.name} = {spec.default!r} [{spec.unit}{restart}]')
+        lines.append(textwrap.fill(spec.description, 99, initial_indent=' ' * 6,
+                                   subsequent_indent=' ' * 6, break_long_words=False,
+                                   break_on_hyphens=False))
+    return '\n'.join(lines)
+
+
 def main(args: Optional[list[str]] = None) -> int:
-    """Run ``planner_node`` (``ros2 run bcr_hop_planner planner_node --ros-args ...``)."""
+    """Run ``planner_node`` (``ros2 run bcr_hop_planner planner_node --ros-args ...``).
+
+    ``-h`` or ``--help`` before ``--ros-args``: print :func:`usage` and return 0 without
+    starting a node.
+    """
+    argv = sys.argv[1:] if args is None else list(args)
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if '-h' in own or '--help' in own:
+        print(usage())
+        return 0
     rclpy.init(args=args)
     node = None
     code = 0
