@@ -13,6 +13,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker
 
 from bcr_hop_planner.ros import messages as rm
+from bcr_hop_planner.ros import raw_messages as rmr
 from bcr_hop_planner.exceptions import ConfigError
 
 RNG_SEED = 11
@@ -175,14 +176,14 @@ def test_raw_encoders_decode_to_the_same_messages():
     rng = np.random.default_rng(RNG_SEED)
     for count in (0, 1, 5, 20):
         names = tuple(f'joint_{i}' * (i % 3 + 1) for i in range(count))  # varied lengths
-        raw = rm.RawJointState(names)
+        raw = rmr.RawJointState(names)
         for _ in range(5):
             stamp = int(rng.integers(0, rm.MAX_STAMP_NS))
             positions, velocities = rng.normal(size=count), rng.normal(size=count)
             assert same(raw.encode(stamp, positions, velocities),
                         rm.joint_state(stamp, names, positions, velocities))
     for frame in ('world', 'w', 'a_long_world_frame'):
-        point, pose = rm.RawPointStamped(frame), rm.RawPoseStamped(frame)
+        point, pose = rmr.RawPointStamped(frame), rmr.RawPoseStamped(frame)
         for _ in range(5):
             stamp = int(rng.integers(0, rm.MAX_STAMP_NS))
             xyz, quaternion = rng.normal(size=3), rng.normal(size=4)
@@ -191,7 +192,7 @@ def test_raw_encoders_decode_to_the_same_messages():
             assert same(pose.encode(stamp, xyz, quaternion),
                         rm.pose_stamped(stamp, frame, xyz, quaternion))
     with pytest.raises(ConfigError, match='positions'):
-        rm.RawJointState(('a',)).encode(0, np.zeros(2), np.zeros(2))
+        rmr.RawJointState(('a',)).encode(0, np.zeros(2), np.zeros(2))
 
 
 def test_raw_markers_match_the_message_path_on_every_kind_of_tick():

@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from bcr_hop_planner.control.controller import TickOutput
 from bcr_hop_planner.planning.polylines import plan_polylines, PolylineSampler
 from bcr_hop_planner.ros import messages as ros_messages
+from bcr_hop_planner.ros import raw_messages
 from bcr_hop_planner.ros.scheduling import NS_PER_S
 
 TRAJECTORY_RESEND_S = 1.0  # trajectory markers are re-sent at least this often [s]
@@ -71,9 +72,9 @@ class TickPublisher:
         self._trajectory_plan: Any = None
         self._sampler: Optional[PolylineSampler] = None
         self._markers = ros_messages.ZmpMarkers(frame, TRAJECTORY_RESEND_S)
-        self._raw_joint_state = ros_messages.RawJointState(joint_names)
-        self._raw_point = ros_messages.RawPointStamped(frame)
-        self._raw_pose = ros_messages.RawPoseStamped(frame)
+        self._raw_joint_state = raw_messages.RawJointState(joint_names)
+        self._raw_point = raw_messages.RawPointStamped(frame)
+        self._raw_pose = raw_messages.RawPoseStamped(frame)
 
     def prepare_polylines(self, result: Any) -> None:
         """In the plan worker: sample the display polylines of a plan job's ``result``."""
@@ -87,11 +88,11 @@ class TickPublisher:
     def publish(self, out: TickOutput, stamp_ns: int) -> None:
         """Publish the outputs of tick ``out``, stamped ``stamp_ns``; log its rejections."""
         # Pre-serialized (CDR) messages: rclpy's Python-to-C conversion of a message costs
-        # 3-10x more than the DDS write (measured); see ros_messages.RawJointState.
+        # 3-10x more than the DDS write (measured); see raw_messages.RawJointState.
         publishers = self._publishers
         sample = out.sample
         if out.joint_names != self._raw_joint_state.names:  # a new robot model
-            self._raw_joint_state = ros_messages.RawJointState(out.joint_names)
+            self._raw_joint_state = raw_messages.RawJointState(out.joint_names)
         publishers['joint_states'].publish(self._raw_joint_state.encode(
             stamp_ns, out.joint_positions, out.joint_velocities))
         publishers['com'].publish(self._raw_point.encode(stamp_ns, sample.com_position_in_world))
