@@ -1,4 +1,4 @@
-"""``planner_node``'s inputs: goals and COM estimates into the controller.
+"""``planner_node``'s inputs: goals, COM estimates and sole wrenches into the controller.
 
 Sim time: subscription callbacks (the lockstep drivers wait for ``received_counts``). Wall
 clock: polled by the control thread (:class:`Intake` ``poll_*``), not callbacks: an estimator
@@ -7,6 +7,11 @@ ticks need, busy. The polled subscriptions belong to a reader node of their own,
 the executor's wait set; their topics are resolved by the planner node, so remappings apply.
 
 Inputs are applied at the first tick with ``t_k >= header.stamp`` (zero stamp: the next tick).
+Sole wrenches (``left_foot_wrench``, ``right_foot_wrench``, ``geometry_msgs/WrenchStamped`` in
+each sole frame, as a ros2_control force-torque sensor broadcaster publishes them) give the
+controller each sole's normal force at its stamp; a wrench in another frame, with a NaN, or
+older than the contact staleness bound is refused with a reason (a throttled warning and
+``last_error``).
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
 
-from geometry_msgs.msg import PoseArray, PoseStamped
+from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 
 from bcr_hop_planner.exceptions import BcrError
@@ -28,6 +33,7 @@ from bcr_hop_planner.ros.publishing import NodeStatus
 from bcr_hop_planner.ros.scheduling import NS_PER_S, TickClock
 
 MAX_FUTURE_STAMP_S = 10.0  # inputs stamped further ahead than this are applied at once [s]
+WRENCH_TOPICS = (('left', 'left_foot_wrench'), ('right', 'right_foot_wrench'))
 
 
 class Intake:
@@ -41,11 +47,14 @@ class Intake:
         status: The node's status (rejections and input errors are recorded there).
         received_counts: Messages taken in per subscription (counted here).
         log: ``log(level, key, text)``, throttled per key.
+        sole_frames: (left, right) sole frames the wrenches must be in.
+        max_wrench_age_s: A wrench older than this (from the last tick) is refused [s].
     """
 
     def __init__(self, controller: Any, lock: threading.Lock, frame: str, clock: TickClock,
                  status: NodeStatus, received_counts: dict[str, int],
-                 log: Callable[..., None]) -> None:
+                 log: Callable[..., None], sole_frames: tuple[str, str] = ('l_sole', 'r_sole'),
+                 max_wrench_age_s: float = 0.02) -> None:
         self._controller = controller
         self._lock = lock
         self._frame = frame
@@ -56,6 +65,10 @@ class Intake:
         self._reader: Optional[Node] = None
         self._com_subscription: Any = None
         self._goal_subscriptions: list = []
+        self._wrench_subscriptions: list = []
+        self._sole_frames = dict(zip(('left', 'right'), sole_frames))
+        self._max_wrench_age_ns = int(max_wrench_age_s * NS_PER_S)
+        self.wrenches_rejected = 0
 
     def subscribe(self, node: Node, polled: bool, goal_qos: QoSProfile) -> None:
         """Create the ``com_state``, ``hop_goal`` and ``hop_goals`` subscriptions of ``node``.
@@ -70,6 +83,10 @@ class Intake:
         if not polled:
             node.create_subscription(Odometry, 'com_state', self.com_state,
                                      qos_profile_sensor_data)
+            for side, topic in WRENCH_TOPICS:
+                node.create_subscription(WrenchStamped, topic,
+                                         lambda msg, side=side: self.wrench(side, msg),
+                                         qos_profile_sensor_data)
             for msg_type, topic, handle in goals:
                 node.create_subscription(msg_type, topic, handle, goal_qos)
             return
@@ -81,6 +98,11 @@ class Intake:
             Odometry, node.resolve_topic_name('com_state'), _ignore,
             QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.BEST_EFFORT))
+        for side, topic in WRENCH_TOPICS:  # the newest force of each sole
+            self._wrench_subscriptions.append((side, self._reader.create_subscription(
+                WrenchStamped, node.resolve_topic_name(topic), _ignore,
+                QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.BEST_EFFORT))))
         # Goals within a time budget in the slack; reliable KEEP_ALL: what is not taken yet
         # waits in DDS, and the sender is throttled by flow control.
         for msg_type, topic, handle in goals:
@@ -143,6 +165,45 @@ class Intake:
                 self._counts['com_state'] += 1
         if latest is not None:
             self._take_com_state(latest)
+
+    # ------------------------------------------------------------------ sole wrenches
+    def wrench(self, side: str, msg: WrenchStamped) -> None:
+        """Take in a sole wrench (its normal force at its stamp)."""
+        with self._lock:
+            self._take_wrench(side, msg)
+        self._counts[f'{side}_foot_wrench'] += 1
+
+    def _take_wrench(self, side: str, msg: WrenchStamped) -> None:
+        try:
+            force, stamp_ns = ros_messages.sole_force_from_wrench(msg, self._sole_frames[side])
+            last = self._clock.last_tick_stamp_ns
+            if stamp_ns == 0:
+                stamp_ns = last if last is not None else 0
+            elif last is not None and last - stamp_ns > self._max_wrench_age_ns:
+                raise BcrError(f'stale: stamped {(last - stamp_ns) / NS_PER_S:.3f} s before '
+                               f'the last tick (more than {self._max_wrench_age_ns / NS_PER_S}'
+                               f' s)')
+            t = self.input_time(stamp_ns) if stamp_ns else None
+            self._controller.push_contact(side, self._clock.last_tick_time() if t is None
+                                          else t, force)
+        except BcrError as exn:
+            self.wrenches_rejected += 1
+            self._log('warning', f'{side}_foot_wrench', f'{side}_foot_wrench refused: {exn}')
+            self._status.last_error = f'{side}_foot_wrench refused: {exn}'
+
+    def poll_wrenches(self) -> None:
+        """Wall clock: take the newest wrench of each sole, if any (call with the lock held)."""
+        for side, subscription in self._wrench_subscriptions:
+            latest = None
+            with subscription.handle:
+                while True:
+                    taken = subscription.handle.take_message(WrenchStamped, False)
+                    if taken is None:
+                        break
+                    latest = taken[0]
+                    self._counts[f'{side}_foot_wrench'] += 1
+            if latest is not None:
+                self._take_wrench(side, latest)
 
     # ------------------------------------------------------------------ goals
     def poll_goals(self, deadline_ns: int, force: bool = False) -> int:

@@ -61,7 +61,8 @@ from bcr_hop_planner.ros.scheduling import (ControlThread, GarbageCollector, Gat
                                             set_fifo_priority, SWITCH_INTERVAL_S, TickClock,
                                             TickTiming)
 
-SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock')
+SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock',
+                 'left_foot_wrench', 'right_foot_wrench')
 
 
 class HopPlannerNode(Node):
@@ -125,7 +126,8 @@ class HopPlannerNode(Node):
             config.world_frame, robot.joint_names, self.use_sim_time, self.status,
             self._log_throttled)
         self._intake = Intake(controller, self._lock, config.world_frame, self.clock,
-                              self.status, self.received_counts, self._log_throttled)
+                              self.status, self.received_counts, self._log_throttled,
+                              (robot.config.left_sole_frame, robot.config.right_sole_frame))
         # KEEP_ALL: a burst of goals is never overwritten in the reader history (reliable flow
         # control throttles the sender instead), so every goal sent is queued or rejected.
         self._intake.subscribe(self, polled=not self.use_sim_time, goal_qos=QoSProfile(
@@ -321,6 +323,7 @@ class HopPlannerNode(Node):
         stamp_ns = self.clock.tick_stamp_ns(k)
         with self._lock:
             self._intake.poll_com_state()  # wall clock (sim time: callbacks)
+            self._intake.poll_wrenches()
             out = self.controller.step(self.clock.controller_time(stamp_ns))
         self._publisher.publish(out, stamp_ns)
         self.ticks += 1

@@ -115,6 +115,8 @@ class TickPublisher:
             # throttled: a flood of bad goals must not turn into a flood of log lines
             self._log('warning', 'rejection', f'goal rejected ({rejection.reason}): '
                       f'{rejection.message}{more}')
+        if out.contact_event:
+            self._log('info', 'contact', f'hop {out.hop_index}: {out.contact_event}', 0.0)
         if out.error:
             if out.error != self._status.last_error:
                 self._log('warning', 'tick_error', f'tick: {out.error}')
@@ -193,5 +195,6 @@ def diagnostic_values(out: TickOutput, controller: Any, status: NodeStatus,
         'pending_goals': controller.pending_goals,
         'com_estimates_rejected': controller.com_estimates_rejected,
         'last_error': status.last_error, 'output_limited': out.limit_message,
+        **controller.contact_counts,
         **counters,
     }

@@ -1,0 +1,79 @@
+"""planner_node takes the sole wrenches: touchdowns follow them; bad wrenches are refused."""
+
+from __future__ import annotations
+
+from geometry_msgs.msg import PoseArray, WrenchStamped
+from lockstep import DT_NS, Lockstep, RATE_HZ
+import pytest
+from rclpy.qos import qos_profile_sensor_data
+
+from bcr_hop_planner.planning.config import HopParams
+from bcr_hop_planner.robot.model import default_robot
+from bcr_hop_planner.ros import messages as rm
+
+P = HopParams()
+WEIGHT = float(default_robot().mass) * P.gravity
+
+pytestmark = pytest.mark.ros
+
+
+def publishers(run):
+    return {side: run.driver.create_publisher(WrenchStamped, f'{side}_foot_wrench',
+                                              qos_profile_sensor_data)
+            for side in ('left', 'right')}
+
+
+def send_wrench(run, pubs, side, fz, frame=None, stamp_ns=None):
+    frame = frame or {'left': 'l_sole', 'right': 'r_sole'}[side]
+    stamp = run.now_ns if stamp_ns is None else stamp_ns
+    run.send(pubs[side], rm.wrench_stamped(stamp, frame, (0.0, 0.0, fz, 0.0, 0.0, 0.0)),
+             f'{side}_foot_wrench')
+
+
+def test_a_hop_with_measured_forces_lands_on_the_measured_touchdown(context):
+    run = Lockstep(context)
+    try:
+        pubs = publishers(run)
+        poses = rm.goal_poses([(0.04, 0.0, 0.0)])
+        run.send(run.goals, PoseArray(header=rm.header(0, 'world'), poses=poses), 'hop_goals')
+        t_start = None
+        touchdown = P.T2 + 0.012  # 12 ms late
+        for _ in range(int(0.75 * RATE_HZ)):
+            values = run.values() if run.diagnostics else {}
+            if t_start is None and run.node.controller.busy:
+                t_start = run.now_ns
+            s = 0.0 if t_start is None else (run.now_ns - t_start) / 1e9
+            loaded = t_start is None or s < P.T1 + 0.004 or s >= touchdown
+            for side in ('left', 'right'):
+                send_wrench(run, pubs, side, 0.5 * WEIGHT if loaded else 0.0)
+            run.step(1)
+        counts = run.node.controller.contact_counts
+        assert counts == {'touchdowns': 1, 'late_timeouts': 0, 'liftoff_failures': 0}, values
+        assert run.node.controller.hops_completed == 1
+        assert run.node.received_counts['left_foot_wrench'] >= int(0.7 * RATE_HZ)
+        run.step(10)
+        assert run.values()['touchdowns'] == '1'
+    finally:
+        run.close()
+
+
+@pytest.mark.parametrize('frame, fz, age_ns, reason', [
+    ('world', 10.0, 0, "must be in its sole frame 'l_sole'"),
+    (None, float('nan'), 0, 'must be finite'),
+    (None, 10.0, 50 * DT_NS, 'stale'),
+])
+def test_a_bad_wrench_is_refused_with_its_reason_and_the_node_goes_on(context, frame, fz,
+                                                                      age_ns, reason):
+    run = Lockstep(context)
+    try:
+        pubs = publishers(run)
+        run.step(60)
+        send_wrench(run, pubs, 'left', fz, frame, run.now_ns - age_ns)
+        run.step(60)
+        assert run.node._intake.wrenches_rejected == 1
+        assert reason in run.node.status.last_error
+        assert run.node.controller._touchdown.monitor.samples == 0
+        assert run.joint_states[-1].header.stamp.sec * 10**9 + run.joint_states[
+            -1].header.stamp.nanosec == run.now_ns  # still ticking
+    finally:
+        run.close()
