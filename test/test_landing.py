@@ -32,9 +32,16 @@ def plan(request):
 def measured(plan, t, dx=(0.0, 0.0, 0.0), dv=(0.0, 0.0, 0.0)) -> ComState:
     """The COM state of the flight at t (ballistic past T2), perturbed."""
     p = plan.params
-    sample = flight_sample(plan, t) if t >= p.T2 else plan.sample(t)
-    return ComState(sample.com_position_in_world + np.array(dx),
-                    sample.com_velocity_in_world + np.array(dv))
+    before = plan.sample(p.T2 - 1e-9)
+    s = max(t - before.t, 0.0)
+    if t >= p.T2:
+        position = (before.com_position_in_world + before.com_velocity_in_world * s
+                    - np.array([0.0, 0.0, 0.5 * p.gravity * s * s]))
+        velocity = before.com_velocity_in_world - np.array([0.0, 0.0, p.gravity * s])
+    else:
+        sample = plan.sample(t)
+        position, velocity = sample.com_position_in_world, sample.com_velocity_in_world
+    return ComState(position + np.array(dx), velocity + np.array(dv))
 
 
 def test_the_planned_touchdown_reproduces_the_planned_landing(plan):
@@ -117,16 +124,20 @@ def test_a_touchdown_the_soles_cannot_absorb_stretches_the_support_then_says_so(
     assert hard.end_error_m == min(errors)
 
 
-def test_a_late_touchdown_continues_the_flight_ballistically():
+def test_a_late_touchdown_holds_the_legs_at_their_touchdown_length():
     plan = plan_hop(standing_start(), GOALS['forward'], PARAMS)
     p = plan.params
     before = plan.sample(p.T2 - 1e-9)
+    at_t2 = flight_sample(plan, p.T2)
     after = flight_sample(plan, p.T2 + 0.03)
-    g = p.gravity
+    np.testing.assert_allclose(at_t2.com_position_in_world, before.com_position_in_world,
+                               atol=1e-8)
+    # horizontally on at the flight velocity, vertically held at the planned landing height
     np.testing.assert_allclose(
-        after.com_position_in_world,
-        before.com_position_in_world + before.com_velocity_in_world * 0.03
-        - [0.0, 0.0, 0.5 * g * 0.03 ** 2], atol=1e-9)
+        after.com_position_in_world[:2],
+        before.com_position_in_world[:2] + before.com_velocity_in_world[:2] * 0.03, atol=1e-8)
+    assert after.com_position_in_world[2] == pytest.approx(before.com_position_in_world[2],
+                                                           abs=1e-8)
     assert after.phase == 'flight' and after.zmp_in_world is None
     assert not after.left_in_contact and not after.right_in_contact
     np.testing.assert_allclose(after.transform_left_sole_to_world,

@@ -5,6 +5,7 @@ from __future__ import annotations
 from geometry_msgs.msg import PoseArray, WrenchStamped
 from lockstep import DT_NS, Lockstep, RATE_HZ
 import pytest
+from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 
 from bcr_hop_planner.planning.config import HopParams
@@ -31,7 +32,7 @@ def send_wrench(run, pubs, side, fz, frame=None, stamp_ns=None):
 
 
 def test_a_hop_with_measured_forces_lands_on_the_measured_touchdown(context):
-    run = Lockstep(context)
+    run = Lockstep(context, overrides=[Parameter('contact_sensing', value=True)])
     try:
         pubs = publishers(run)
         poses = rm.goal_poses([(0.04, 0.0, 0.0)])
@@ -64,7 +65,7 @@ def test_a_hop_with_measured_forces_lands_on_the_measured_touchdown(context):
 ])
 def test_a_bad_wrench_is_refused_with_its_reason_and_the_node_goes_on(context, frame, fz,
                                                                       age_ns, reason):
-    run = Lockstep(context)
+    run = Lockstep(context, overrides=[Parameter('contact_sensing', value=True)])
     try:
         pubs = publishers(run)
         run.step(60)
@@ -75,5 +76,16 @@ def test_a_bad_wrench_is_refused_with_its_reason_and_the_node_goes_on(context, f
         assert run.node.controller._touchdown.monitor.samples == 0
         assert run.joint_states[-1].header.stamp.sec * 10**9 + run.joint_states[
             -1].header.stamp.nanosec == run.now_ns  # still ticking
+    finally:
+        run.close()
+
+
+def test_without_contact_sensing_the_node_does_not_take_the_wrenches(context):
+    run = Lockstep(context)
+    try:
+        pubs = publishers(run)
+        run.step(20)
+        assert pubs['left'].get_subscription_count() == 0
+        assert run.node.received_counts['left_foot_wrench'] == 0
     finally:
         run.close()

@@ -48,6 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the IK's own defaults")
     parser.add_argument('--clock-step', type=int, default=5,
                         help='ROS mode: control ticks per /clock step (1: per-tick lockstep)')
+    parser.add_argument('--contact', action='store_true',
+                        help='ROS mode: publish the sole wrenches from the MuJoCo contacts and '
+                             'run the node with contact_sensing (it lands on the measured '
+                             'touchdown); default: the plan timing alone')
 
 
 DEMO_NAMES = ('forward', 'backward', 'lateral', 'diagonal', 'turn', 'in place')
@@ -110,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
         from bcr_hop_planner.ros.sim_driver import run_ros_sim
         result = run_ros_sim(goals, pushes=pushes, frame_rate_hz=frame_rate,
                              timeout=args.timeout, clock_step_ticks=args.clock_step,
-                             node_ik_weights='node' if args.ik_weights == 'default' else 'sim')
+                             node_ik_weights='node' if args.ik_weights == 'default' else 'sim',
+                             contact_sensing=args.contact)
         mode = 'ROS planner node (sim-time lockstep on /clock)'
     wall = time.perf_counter() - wall_start
     out = result.as_dict()

@@ -13,10 +13,10 @@ flight follows the robot's contacts instead of the plan's clock
   state (the fresh COM estimate, else the plan's) at that instant
   (:func:`~bcr_hop_planner.planning.landing.replan_landing`) and replaces the hop in flight
   (a new plan serial, so entries computed ahead for the old plan are not used).
-- **Late touchdown.** At ``T2`` without a touchdown, the flight goes on ballistically
-  (:func:`~bcr_hop_planner.planning.landing.flight_sample`, feet held at their landing
-  poses) for at most ``max_late_s``; then the landing is replanned there as if touched down,
-  and the event says so.
+- **Late touchdown.** At ``T2`` without a touchdown, the flight goes on
+  (:func:`~bcr_hop_planner.planning.landing.flight_sample`: feet held at their landing poses,
+  legs at their touchdown length) for at most ``max_late_s``; then the landing is replanned
+  there as if touched down, and the event says so.
 
 Without sensors, or with stale forces, nothing changes: the plan's timing rules, as before.
 Each event is a short text the controller reports (``TickOutput.contact_event``).
@@ -31,7 +31,8 @@ from bcr_hop_planner.control.contact import ContactMonitor
 from bcr_hop_planner.control.interface import TIME_EPSILON_S
 from bcr_hop_planner.exceptions import BcrError
 from bcr_hop_planner.planning.config import ComState, StartState
-from bcr_hop_planner.planning.landing import flight_sample, LandingReplan, replan_landing
+from bcr_hop_planner.planning.landing import (
+    ballistic_velocity, flight_sample, LandingReplan, replan_landing)
 from bcr_hop_planner.planning.sample import PlanSample
 
 
@@ -133,9 +134,14 @@ class TouchdownSwitch:
         p = original.params
         if s >= p.T - TIME_EPSILON_S:
             return '', ''
-        sample = original.sample(s) if s < p.T2 else flight_sample(original, s)
-        com = estimate if estimate is not None else ComState(
-            sample.com_position_in_world, sample.com_velocity_in_world)
+        if estimate is not None:
+            com = estimate
+        elif s < p.T2:
+            sample = original.sample(s)
+            com = ComState(sample.com_position_in_world, sample.com_velocity_in_world)
+        else:  # no estimate: where the reference holds the COM, falling as in the flight
+            com = ComState(flight_sample(original, s).com_position_in_world,
+                           ballistic_velocity(original, s))
         try:
             replan = replan_landing(original, max(s, p.T1 + 2 * TIME_EPSILON_S), com)
         except BcrError as exn:

@@ -25,7 +25,8 @@ landing support phase again from the measured COM state at the measured touchdow
 :class:`~bcr_hop_planner.planning.planner.HopPlan` (``sample``, ``duration``, ``end_state``,
 ``end_start_state``, ``end_feet``, ``start``, ``goal``, ``params``, ``feet``): before ``t_td``
 it is the original plan, after it the new landing. :func:`flight_sample` extends a flight whose
-touchdown has not come at ``T2``: ballistic COM, feet held at their landing poses.
+touchdown has not come at ``T2``: feet held at their landing poses, the COM reference at its
+planned landing height.
 """
 
 from __future__ import annotations
@@ -316,11 +317,22 @@ def replan_landing(plan: Any, t_touchdown: float, com: ComState,
     return best
 
 
+def ballistic_velocity(plan: Any, t: float) -> np.ndarray:
+    """The COM velocity of the planned flight continued ballistically to time t [m/s]."""
+    p = plan.params
+    before = plan.sample(p.T1 + 0.5 * (p.T2 - p.T1))
+    return before.com_velocity_in_world - np.array([0.0, 0.0, p.gravity * (t - before.t)])
+
+
 def flight_sample(plan: Any, t: float) -> PlanSample:
     """The flight of ``plan`` continued past ``T2`` while no touchdown is measured.
 
-    The COM is ballistic from the planned flight (x, y straight on, z under gravity); the soles
-    are held at their landing poses, not in contact; the ZMP is undefined.
+    The soles are held at their landing poses (not in contact; no ZMP) and the COM reference at
+    its planned landing height ``z(T2)``, moving on horizontally at the planned flight
+    velocity. The legs then keep the length they have at the planned touchdown, so the feet
+    reach the ground exactly when the real COM has fallen to the planned landing height,
+    whatever the flight's error (a COM reference that went on falling ballistically would
+    carry the feet down with the body, a constant offset above the ground).
 
     Raises:
         ConfigError: ``t`` before ``T2``.
@@ -329,12 +341,13 @@ def flight_sample(plan: Any, t: float) -> PlanSample:
     if not t >= p.T2:
         raise ConfigError(f'flight_sample continues the flight after T2={p.T2} s, got t={t}')
     before = plan.sample(p.T1 + 0.5 * (p.T2 - p.T1))  # any instant of the flight
-    s = t - before.t
     g = p.gravity
-    pos = before.com_position_in_world + before.com_velocity_in_world * s
-    pos = pos - np.array([0.0, 0.0, 0.5 * g * s * s])
-    vel = before.com_velocity_in_world - np.array([0.0, 0.0, g * s])
+    s2 = p.T2 - before.t
+    at_t2 = (before.com_position_in_world + before.com_velocity_in_world * s2
+             - np.array([0.0, 0.0, 0.5 * g * s2 * s2]))
+    velocity = np.array([*before.com_velocity_in_world[:2], 0.0])
+    pos = at_t2 + velocity * (t - p.T2)
     left, right = (sole_transform(f.position_in_world, f.yaw) for f in plan.end_feet)
     yaw = plan.sample(p.T2).trunk_yaw  # the yaw the plan reaches at the planned touchdown
-    return PlanSample(t, 'flight', pos, vel, np.array([0.0, 0.0, -g]), None, left, right,
+    return PlanSample(t, 'flight', pos, velocity, np.zeros(3), None, left, right,
                       False, False, yaw, 0.0, 1.0, np.zeros((0, 2)))

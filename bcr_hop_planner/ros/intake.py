@@ -70,20 +70,22 @@ class Intake:
         self._max_wrench_age_ns = int(max_wrench_age_s * NS_PER_S)
         self.wrenches_rejected = 0
 
-    def subscribe(self, node: Node, polled: bool, goal_qos: QoSProfile) -> None:
+    def subscribe(self, node: Node, polled: bool, goal_qos: QoSProfile,
+                  wrenches: bool = False) -> None:
         """Create the ``com_state``, ``hop_goal`` and ``hop_goals`` subscriptions of ``node``.
 
         Args:
             node: The planner node.
             polled: Wall clock: polled by the control thread from a reader node of their own.
             goal_qos: QoS of the goal subscriptions.
+            wrenches: Also subscribe to the two sole wrenches.
         """
         goals = ((PoseStamped, 'hop_goal', self.hop_goal), (PoseArray, 'hop_goals',
                                                             self.hop_goals))
         if not polled:
             node.create_subscription(Odometry, 'com_state', self.com_state,
                                      qos_profile_sensor_data)
-            for side, topic in WRENCH_TOPICS:
+            for side, topic in WRENCH_TOPICS if wrenches else ():
                 node.create_subscription(WrenchStamped, topic,
                                          lambda msg, side=side: self.wrench(side, msg),
                                          qos_profile_sensor_data)
@@ -98,7 +100,7 @@ class Intake:
             Odometry, node.resolve_topic_name('com_state'), _ignore,
             QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.BEST_EFFORT))
-        for side, topic in WRENCH_TOPICS:  # the newest force of each sole
+        for side, topic in WRENCH_TOPICS if wrenches else ():  # the newest force of each sole
             self._wrench_subscriptions.append((side, self._reader.create_subscription(
                 WrenchStamped, node.resolve_topic_name(topic), _ignore,
                 QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,

@@ -132,7 +132,8 @@ class HopPlannerNode(Node):
         # control throttles the sender instead), so every goal sent is queued or rejected.
         self._intake.subscribe(self, polled=not self.use_sim_time, goal_qos=QoSProfile(
             depth=max(10, config.settings.goal_queue_size),
-            reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL))
+            reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL),
+            wrenches=config.contact_sensing)
         self.create_subscription(
             String, 'robot_description', self.robot_description_callback,
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,

@@ -195,6 +195,10 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
               'coming ticks ahead (outputs bit-identical to computing them in the tick, which '
               'is then mostly publishing); false = every tick computes its IK itself',
               read_only=True),
+    ParamSpec('contact_sensing', False, '-', 'subscribe to left_foot_wrench and '
+              'right_foot_wrench (WrenchStamped in the sole frames): the hop then lands on the '
+              'measured touchdown, the landing support replanned from the measured COM; false '
+              '= the plan timing alone', read_only=True),
     ParamSpec('start.x', 0.0, 'm', 'initial feet midpoint x in the world frame',
               -1000.0, 1000.0, True),
     ParamSpec('start.y', 0.0, 'm', 'initial feet midpoint y in the world frame',
@@ -241,6 +245,7 @@ class NodeConfig:
         timing_log_path: Per-tick timing CSV written at shutdown ('' = off).
         realtime_priority: SCHED_FIFO priority of the control thread (0 = off).
         lookahead: Wall clock: compute the IK of the coming ticks in a helper process.
+        contact_sensing: Take the sole wrenches and land on the measured touchdown.
         ik_weights: Weights and iteration settings of the IK.
         robot: Frame names of the robot; ``characteristic_length`` 0 means derived from the
             URDF (:func:`load_configured_robot`).
@@ -258,6 +263,7 @@ class NodeConfig:
     realtime_priority: int = 0
     ik_weights: IkWeights = IkWeights()
     lookahead: bool = True
+    contact_sensing: bool = False
     robot: RobotFrames = None  # type: ignore[assignment]  # set in __post_init__
 
     def __post_init__(self) -> None:
@@ -330,7 +336,8 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     return NodeConfig(params, feet, settings, int(rate), world_frame,
                       str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start,
                       str(merged['timing_log_path']), int(merged['realtime_priority']),
-                      ik_weights, bool(merged['lookahead']), robot)
+                      ik_weights, bool(merged['lookahead']), robot,
+                      bool(merged['contact_sensing']))
 
 
 @dataclass(frozen=True)

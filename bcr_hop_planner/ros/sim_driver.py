@@ -54,7 +54,7 @@ class _Driver:
 
     def __init__(self, context, node, loop: ClosedLoopSim, frame: str, rate: int,
                  message_timeout: float):
-        from geometry_msgs.msg import PoseArray, PoseStamped
+        from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
         from nav_msgs.msg import Odometry
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -75,6 +75,13 @@ class _Driver:
         self.pub_clock = driver.create_publisher(
             Clock, '/clock', QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_com = driver.create_publisher(Odometry, 'com_state', qos_profile_sensor_data)
+        # the soles' force-torque sensors, from MuJoCo's contact forces (sole frames)
+        self.pub_wrenches = {side: driver.create_publisher(WrenchStamped, f'{side}_foot_wrench',
+                                                           qos_profile_sensor_data)
+                             for side in ('left', 'right')}
+        self.sole_frames = {'left': loop.robot.config.left_sole_frame,
+                            'right': loop.robot.config.right_sole_frame}
+        self.publish_wrenches = True
         self.pub_goals = driver.create_publisher(
             PoseArray, 'hop_goals', QoSProfile(depth=16, reliability=ReliabilityPolicy.RELIABLE))
         self.joint_states: dict[int, JointState] = {}
@@ -161,6 +168,15 @@ class _Driver:
         self.pub_com.publish(odometry)
         self.spin_until(lambda: self.node.received_counts['com_state'] > received,
                         'com_state')
+        if self.publish_wrenches:
+            for side, wrench in zip(('left', 'right'),
+                                    self.loop.sim.sole_wrenches(self.loop.data)):
+                topic = f'{side}_foot_wrench'
+                received = self.node.received_counts[topic]
+                self.pub_wrenches[side].publish(
+                    ros_messages.wrench_stamped(stamp, self.sole_frames[side], wrench))
+                self.spin_until(lambda topic=topic, received=received:
+                                self.node.received_counts[topic] > received, topic)
         n_outputs = len(self.outputs)
         self._clock.clock = ros_messages.time_from_ns(last)
         self.pub_clock.publish(self._clock)
@@ -198,7 +214,8 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
                 sim_config: SimConfig = SimConfig(), pushes: Sequence[PushSpec] = (),
                 settle_time: float = 0.3, frame_rate_hz: float = 0.0, on_frame=None,
                 timeout: float = 120.0, node_ik_weights='sim',
-                message_timeout: float = 10.0, clock_step_ticks: int = 5) -> SimResult:
+                message_timeout: float = 10.0, clock_step_ticks: int = 5,
+                contact_sensing: bool = False) -> SimResult:
     """Hop the simulated robot through ``goals`` with the ROS planner node in the loop.
 
     Args:
@@ -217,6 +234,9 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
         clock_step_ticks: Control ticks per /clock step (1: strict per-tick lockstep; more
             runs faster: the node computes that many ticks from the COM estimate published
             at the first of them, the simulator then executes them one per control period).
+        contact_sensing: Publish the soles' wrenches (MuJoCo's contact forces) on
+            ``left_foot_wrench`` / ``right_foot_wrench`` with each COM estimate, so that the
+            node lands on the measured touchdown; False: the node runs on timing alone.
 
     Returns:
         The per-hop metrics and the acceptance verdict (as :func:`run_closed_loop`).
@@ -242,7 +262,8 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
     node = driver = None
     began = time.monotonic()
     try:
-        overrides = [Parameter('use_sim_time', Parameter.Type.BOOL, True)]
+        overrides = [Parameter('use_sim_time', Parameter.Type.BOOL, True),
+                     Parameter('contact_sensing', Parameter.Type.BOOL, bool(contact_sensing))]
         weights = None
         if node_ik_weights != 'node':
             weights = sim_ik_weights() if node_ik_weights == 'sim' else node_ik_weights
@@ -262,6 +283,7 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
         loop = ClosedLoopSim(params, feet, sim_config, robot=node.controller.robot,
                              frame_rate_hz=frame_rate_hz, on_frame=on_frame)
         driver = _Driver(context, node, loop, config.world_frame, rate, message_timeout)
+        driver.publish_wrenches = bool(contact_sensing)
         driver.wait_for_discovery()
         result = _lockstep(driver, loop, goals, params, pushes, settle_time, began, timeout,
                            clock_step_ticks)
