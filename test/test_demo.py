@@ -86,10 +86,13 @@ def test_the_demo_records_every_topic_and_writes_table_and_plots(demo):
         assert row.timed_ticks > 100 and 0 <= row.ticks_late <= row.timed_ticks
 
 
-def test_the_node_is_stopped_after_the_demo(demo):
-    result, _ = demo
+def test_the_node_is_stopped_after_the_demo_cleanly(demo):
+    """The demo stops the sim-time node with SIGINT: exit code 0, no traceback in its log."""
+    result, output = demo
     assert not _alive(result.node_pid)
-    assert result.node_exit_code is not None
+    log = (result.out_dir / 'node.log').read_text('utf8')
+    assert result.node_exit_code == 0 and 'node stopped (exit code 0)' in output, log
+    assert 'Traceback' not in log, log
 
 
 def test_the_demo_bag_replays_to_the_same_outputs(demo, tmp_path):

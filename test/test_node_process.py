@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
 from nodeproc import node_environment, stop_process
 import numpy as np
 import pytest
@@ -169,3 +171,39 @@ def test_planner_node_help_prints_every_parameter_and_starts_no_node():
         assert f'\n  {spec.name} = {spec.default!r} [{spec.unit}' in result.stdout, spec.name
         assert ' '.join(spec.description.split()) in words, spec.name
     assert '[planner_node]' not in result.stdout + result.stderr  # no node, no log line
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('sim_time', [False, True])
+def test_sigint_stops_the_node_with_exit_code_0_and_no_traceback(sim_time):
+    """Sim time: the SIGINT lands while /clock messages wait to be taken (a pybind11
+    RuntimeError from executor.spin and exit code 1 at the end of `make demo`)."""
+    process = subprocess.Popen(
+        [os.path.join(BIN, 'planner_node'), '--ros-args', '--params-file', PARAMS_FILE,
+         '-p', f'use_sim_time:={str(sim_time).lower()}'],
+        env=node_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    probe = Probe()
+    clock = probe.node.create_publisher(Clock, '/clock', 10)
+    stamp_ns = 10 ** 9
+    started = time.monotonic()
+    deadline = started + TIMEOUT_S
+    try:
+        while len(probe.joint_states) < 50 or time.monotonic() < started + 1.0:
+            assert process.poll() is None and time.monotonic() < deadline, 'no ticks'
+            if sim_time:
+                stamp_ns += 10 ** 7  # 5 ticks at 500 Hz
+                clock.publish(Clock(clock=rm.time_from_ns(stamp_ns)))
+            probe.executor.spin_once(timeout_sec=0.001)
+        for _ in range(100 if sim_time else 0):  # a backlog the node has not taken yet
+            stamp_ns += 10 ** 7
+            clock.publish(Clock(clock=rm.time_from_ns(stamp_ns)))
+            probe.com_state.publish(Odometry(header=rm.header(stamp_ns, 'world')))
+        process.send_signal(signal.SIGINT)
+        while process.poll() is None and time.monotonic() < deadline:
+            probe.executor.spin_once(timeout_sec=0.001)
+    finally:
+        probe.close()
+        code = stop_process(process)
+        output = process.stdout.read() if process.stdout else ''
+    assert code == 0, output
+    assert 'Traceback' not in output and 'Error' not in output, output

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import gc
 import math
+import signal
 import sys
 import textwrap
 import threading
@@ -444,6 +445,10 @@ def main(args: Optional[list[str]] = None) -> int:
     if '-h' in own or '--help' in own:
         print(usage())
         return 0
+    # SIGINT stops the node through rclpy's handler alone (it shuts the context down, spin
+    # ends): no KeyboardInterrupt, which can land anywhere, e.g. inside an rclpy Task's
+    # constructor ("Exception ignored in: Future.__del__" at exit).
+    signal.signal(signal.SIGINT, lambda signum, frame: None)
     rclpy.init(args=args)
     node = None
     code = 0
@@ -466,6 +471,12 @@ def main(args: Optional[list[str]] = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT with a message waiting (sim time: /clock, com_state): rclpy's signal handler
+        # wakes the executor, then shuts the context down, and the executor's take_message
+        # fails in between (a pybind11 RuntimeError). A stop, not a failure.
+        if node is None or not _shut_down_within(node.context, 1.0):
+            raise
     except (BcrError, InvalidParameterTypeException, InvalidParameterValueException) as exn:
         print(f'planner_node: error: {exn}', flush=True)  # a bad parameter or robot model
         code = 2
@@ -474,6 +485,17 @@ def main(args: Optional[list[str]] = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+
+def _shut_down_within(context: Any, timeout_s: float) -> bool:
+    """Whether ``context`` is shut down now or within ``timeout_s`` [s]."""
+    deadline = time.monotonic() + timeout_s
+    while context.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 if __name__ == '__main__':
