@@ -5,7 +5,7 @@ from __future__ import annotations
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 from lockstep import DT_NS, Lockstep, RATE_HZ, TIMEOUT_S
@@ -16,6 +16,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -486,3 +487,28 @@ def test_the_plan_worker_reports_a_refused_real_time_priority():
         assert worker.start(0) == ''
     finally:
         worker.close()
+
+
+def test_the_diagnostics_status_is_named_after_the_fully_qualified_node_name(context):
+    node = HopPlannerNode('hopper', namespace='/robot1', context=context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('control_rate_hz', value=RATE_HZ)])
+    probe = rclpy.create_node('diagnostics_probe', context=context)
+    received: list[DiagnosticArray] = []
+    probe.create_subscription(DiagnosticArray, '/diagnostics', received.append, 100)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    try:
+        deadline = time.monotonic() + TIMEOUT_S
+        while node.count_subscribers('/diagnostics') == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        every = node.config.diagnostics_every_ticks
+        for k in (0, every):  # ticks 0 .. every: one diagnostics message at least
+            node.clock_callback(Clock(clock=rm.time_from_ns(10 ** 9 + k * DT_NS)))
+        while not received and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert received
+        assert {status.name for msg in received for status in msg.status} == {'/robot1/hopper'}
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        node.destroy_node()

@@ -125,7 +125,7 @@ class HopPlannerNode(Node):
         self._publisher = TickPublisher(
             publishers,
             config.world_frame, robot.joint_names, self.use_sim_time, self.status,
-            self._log_throttled)
+            self._log_throttled, self.get_fully_qualified_name())
         self._intake = Intake(controller, self._lock, config.world_frame, self.clock,
                               self.status, self.received_counts, self._log_throttled)
         # KEEP_ALL: a burst of goals is never overwritten in the reader history (reliable flow

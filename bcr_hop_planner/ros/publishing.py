@@ -53,6 +53,7 @@ class TickPublisher:
         use_sim_time: Sim time: the trajectory markers are sampled a few points per tick.
         status: The node's status (errors and rejections are recorded there).
         log: ``log(level, key, text)``, throttled per key.
+        diagnostic_name: Name of the /diagnostics status: the node's fully qualified name.
 
     Attributes:
         trajectories: The COM and ZMP polylines of the current plan, or None.
@@ -60,14 +61,15 @@ class TickPublisher:
     """
 
     def __init__(self, publishers: dict[str, Any], frame: str, joint_names: list[str],
-                 use_sim_time: bool, status: NodeStatus,
-                 log: Callable[[str, str, str], None]) -> None:
+                 use_sim_time: bool, status: NodeStatus, log: Callable[[str, str, str], None],
+                 diagnostic_name: str) -> None:
         self.trajectories: Optional[tuple] = None
         self.worker_polylines: Optional[tuple] = None
         self._publishers = publishers
         self._use_sim_time = use_sim_time
         self._status = status
         self._log = log
+        self._diagnostic_name = diagnostic_name
         self._trajectory_plan: Any = None
         self._sampler: Optional[PolylineSampler] = None
         self._markers = ros_messages.ZmpMarkers(frame, TRAJECTORY_RESEND_S)
@@ -144,13 +146,15 @@ class TickPublisher:
 
     def publish_diagnostics(self, out: TickOutput, stamp_ns: int, values: dict) -> None:
         """Publish the /diagnostics of tick ``out`` (``values``: :func:`diagnostic_values`)."""
-        self._publishers['diagnostics'].publish(diagnostics(out, stamp_ns, values,
-                                                            self._status))
+        self._publishers['diagnostics'].publish(diagnostics(out, stamp_ns, values, self._status,
+                                                            self._diagnostic_name))
 
 
-def diagnostics(out: TickOutput, stamp_ns: int, values: dict,
-                status: NodeStatus) -> DiagnosticArray:
+def diagnostics(out: TickOutput, stamp_ns: int, values: dict, status: NodeStatus,
+                name: str = ros_messages.DIAGNOSTIC_NAME) -> DiagnosticArray:
     """The /diagnostics message of tick ``out`` with its key-values ``values``.
+
+    ``name``: the status name (the node passes its fully qualified name).
 
     ERROR in a fault, WARN with a stale COM estimate or for ``REJECTION_WARN_S`` after a
     rejected goal, else OK.
@@ -165,7 +169,7 @@ def diagnostics(out: TickOutput, stamp_ns: int, values: dict,
                    f'last rejection: {values["last_rejection"] or "none"}')
     else:
         level, message = 'ok', f'{out.mode} {out.phase}'
-    return ros_messages.diagnostic_array(stamp_ns, level, message, values)
+    return ros_messages.diagnostic_array(stamp_ns, level, message, values, name=name)
 
 
 def diagnostic_values(out: TickOutput, controller: Any, status: NodeStatus,
