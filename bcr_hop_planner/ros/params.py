@@ -336,8 +336,8 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     return NodeConfig(params, feet, settings, int(rate), world_frame,
                       str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start,
                       str(merged['timing_log_path']), int(merged['realtime_priority']),
-                      ik_weights, bool(merged['lookahead']), robot,
-                      bool(merged['contact_sensing']))
+                      ik_weights, bool(merged['lookahead']), robot=robot,
+                      contact_sensing=bool(merged['contact_sensing']))
 
 
 @dataclass(frozen=True)
