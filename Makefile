@@ -13,7 +13,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: demo test install bench lint golden readme clean
+.PHONY: demo test install bench bench-floods lint golden readme clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,11 @@ demo: install
 
 test: install
 	$(BIN)/python -m pytest -q test
+
+# The flood tests with their on-time claims asserted (>= 99 % of the ticks on time): run on a
+# quiet machine; the suite itself checks that floods lose nothing and skip no tick.
+bench-floods: install
+	BCR_STRICT_TIMING=1 $(BIN)/python -m pytest -q -s test/test_reliability_node.py -k 'flood or ten_thousand or 10_khz'
 
 bench: install
 	$(BIN)/python benchmarks/bench_plan.py
