@@ -251,3 +251,21 @@ def test_offscreen_rendering_writes_an_animated_gif(tmp_path):
     from PIL import Image
     with Image.open(tmp_path / 'hops.gif') as gif:
         assert gif.n_frames == 3
+
+
+def test_the_ros_sim_sends_goals_as_the_robot_consumes_them():
+    """A long run never overflows the node's goal queue: at most GOAL_WINDOW goals are out."""
+    from bcr_hop_planner.ros.sim_driver import _Sequencer, GOAL_WINDOW
+    goals = [(f'hop {k}', HopGoal(np.array([0.01 * k, 0.0]))) for k in range(100)]
+    sequencer = _Sequencer(loop=None, goals=goals, params=None, push=None)
+    assert sequencer.goals_to_send(0.0, settle_time=0.3) is None  # still settling
+    first = sequencer.goals_to_send(0.3, settle_time=0.3)
+    assert len(first) == GOAL_WINDOW and sequencer.goals_to_send(0.31, 0.3) is None
+    sent = list(first)
+    for k in range(len(goals)):  # the node starts one hop after the other
+        sequencer.next_goal = k + 1
+        batch = sequencer.goals_to_send(0.31 + k, 0.3) or []
+        sent += batch
+        assert sequencer.goals_sent - sequencer.next_goal <= GOAL_WINDOW
+    assert [g.landing_midpoint_in_world[0] for g in sent] == [
+        g.landing_midpoint_in_world[0] for _, g in goals]

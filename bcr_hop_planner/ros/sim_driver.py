@@ -38,6 +38,7 @@ from bcr_hop_planner.sim.mujoco_model import SimConfig
 
 T0_NS = 1_000_000_000     # sim time of tick 0 [ns] (a zero stamp would mean "now")
 NS_PER_S = 1_000_000_000
+GOAL_WINDOW = 4  # goals sent ahead of the hop in flight (the node queues up to 16)
 
 
 def _domain_id() -> int:
@@ -310,7 +311,9 @@ class _Sequencer:
         self.applied: list = []
         self.next_goal = 0       # index in `goals` of the next hop the node will start
         self.active = False
-        self.sent = 0            # batches sent
+        self.sent = 0            # batches opened (their goals go out a window at a time)
+        self.batch_sent = 0      # goals of the open batch sent
+        self.goals_sent = 0      # goals sent in all
         self.fell = False
         self.t_push_start = math.inf
         self.t_push_end = math.inf
@@ -319,11 +322,15 @@ class _Sequencer:
         self.idle_since: Optional[float] = None
 
     def goals_to_send(self, t: float, settle_time: float) -> Optional[list]:
-        """The batch of goals to send at sim time ``t``, if one is due."""
+        """The goals to send at sim time ``t``, if any are due.
+
+        Goals go out as the robot consumes them: at most ``GOAL_WINDOW`` sent and not yet
+        started (or rejected), so that a long run never overflows the node's goal queue.
+        """
         if self.sent == 0 and t >= settle_time - 1e-9:
-            self.sent = 1
-            return [goal for _, goal in self.batches[0]]
-        if self.sent == 1 and len(self.batches) == 2 and t >= self.t_push_end - 1e-9:
+            self.sent, self.batch_sent = 1, 0
+        elif (self.sent == 1 and len(self.batches) == 2 and t >= self.t_push_end - 1e-9
+              and self.batch_sent == len(self.batches[0])):
             after = self.loop.sim.com_state(self.loop.data)[1]
             self.applied.append({
                 'hop_index': self.push.hop_index,
@@ -332,9 +339,18 @@ class _Sequencer:
                 'com_velocity_before': self.velocity_before.tolist(),
                 'com_velocity_after': after.tolist()})
             self.force = np.zeros(3)
-            self.sent = 2
-            return [goal for _, goal in self.batches[1]]
-        return None
+            self.sent, self.batch_sent = 2, 0
+        if self.sent == 0:
+            return None
+        batch = self.batches[self.sent - 1]
+        room = GOAL_WINDOW - (self.goals_sent - self.next_goal)
+        count = min(room, len(batch) - self.batch_sent)
+        if count <= 0:
+            return None
+        goals = [goal for _, goal in batch[self.batch_sent:self.batch_sent + count]]
+        self.batch_sent += count
+        self.goals_sent += count
+        return goals
 
     def after_tick(self, out, t: float) -> None:
         """Book-keep one node tick at sim time ``t`` (before its physics period)."""
@@ -376,8 +392,9 @@ class _Sequencer:
 
     def finished(self, t: float) -> bool:
         """All goals handled, the robot idle for 0.2 s (or it fell)."""
-        done = self.sent == len(self.batches) and self.next_goal >= len(self.goals) \
-            and not self.active
+        done = (self.sent == len(self.batches)
+                and self.batch_sent == len(self.batches[-1])
+                and self.next_goal >= len(self.goals) and not self.active)
         return self.fell or (done and self.idle_since is not None
                              and t - self.idle_since >= 0.2)
 
