@@ -109,8 +109,9 @@ def test_the_node_process_hops_to_goals_and_survives_a_bad_one():
                          and probe.diagnostics[-1]['rejected_invalid'] == '1',
                          'the rejection diagnostic', process)
         assert 'frame' in probe.diagnostics[-1]['last_rejection']
-        count = len(probe.joint_states)
-        probe.spin_until(lambda: len(probe.joint_states) > count + 20, 'ticks', process)
+        last = probe.joint_states[-1]  # the list keeps the last 200: wait for 20 newer ones
+        probe.spin_until(lambda: all(m is not last for m in probe.joint_states[-21:]), 'ticks',
+                         process)
         # two goals sent by the user command, one by one and as a sequence
         assert 'sent 1 goal' in probe.command(
             [os.path.join(BIN, 'bcr-hop'), 'goal', '--x', '0.04'], process)

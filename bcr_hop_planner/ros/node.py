@@ -468,9 +468,14 @@ def main(args: Optional[list[str]] = None) -> int:
         # us and on-time ticks 83/74 -> 91/79 % in two A/B pairs.
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         node.set_executor_priority()
-        executor = SingleThreadedExecutor()
+        if not node.context.ok():  # SIGINT during the start-up: a stop
+            return code
+        executor = SingleThreadedExecutor(context=node.context)
         executor.add_node(node)
-        executor.spin()
+        # spin_once with a timeout rather than spin(): a SIGINT that shuts the context down
+        # while the executor is not waiting (or whose wake-up it misses) still ends the loop
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
