@@ -122,14 +122,14 @@ def talos_urdf_path() -> str:
 
 
 # What `bcr-hop plan --example paper --wholebody` prints and the README states
-# (docs/readme_numbers.md, "whole-body check of the example"), to the digits it states:
-# ZMP error max / rms 30 / 9.9 mm, never outside the support, flight |L| 0.0021 kg m^2/s.
-# A figure stated to 2 significant digits is its rounding interval (9.9 mm: [9.85, 9.95] mm),
+# (its measured table, "whole-body check"), to the digits it states:
+# ZMP error max / rms 29.1 / 9.8 mm, never outside the support, flight |L| 0.0021 kg m^2/s.
+# A figure is its rounding interval (9.8 mm: [9.75, 9.85] mm),
 # widened by PLATFORM_MARGIN = 1 %: the IK is deterministic here (the same digits on every
 # run), the margin covers other BLAS / pinocchio / OSQP builds changing the IK's last
 # iterations; it is far below the 5x / 10x slack these checks had.
 #: key -> (documented figure, half of its last stated digit), SI units.
-WHOLEBODY_DOCUMENTED = {'zmp_error_max': (30e-3, 0.5e-3), 'zmp_error_rms': (9.9e-3, 0.05e-3),
+WHOLEBODY_DOCUMENTED = {'zmp_error_max': (29.1e-3, 0.05e-3), 'zmp_error_rms': (9.8e-3, 0.05e-3),
                         'flight_angular_momentum_max': (0.0021, 0.00005)}
 PLATFORM_MARGIN = 0.01
 

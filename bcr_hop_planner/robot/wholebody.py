@@ -228,11 +228,11 @@ def _analyse(robot: RobotModel, rows: dict, dt: float, gravity: float) -> Wholeb
     pitch = np.zeros(n)
     left = np.zeros((n, 3))
     right = np.zeros((n, 3))
-    base_id = 1
     for k in range(n):
         q, v, a = qs[k], velocities[k], accelerations[k]
         tau = pin.rnea(model, data, q, v, a)
-        base = data.oMi[base_id]
+        # the base placement of this q (pin.rnea leaves data.oMi as it was: the last tick's)
+        base = pin.XYZQUATToSE3(np.asarray(q[:7]))
         wrench_world = base.act(pin.Force(tau[:6]))  # about the world origin, world axes
         wrenches[k, :3] = wrench_world.linear
         wrenches[k, 3:] = wrench_world.angular
