@@ -70,7 +70,7 @@ class Probe:
             for items in (self.joint_states, self.com, self.markers):
                 del items[:-200]
 
-    def command(self, args: list[str], process: subprocess.Popen) -> str:
+    def command(self, args: list[str], process: subprocess.Popen, code: int = 0) -> str:
         """Run a command while spinning (the COM estimate keeps flowing); return its output."""
         command = subprocess.Popen(args, env=node_environment(), stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True)
@@ -79,7 +79,7 @@ class Probe:
         finally:
             stop_process(command)
         output = command.stdout.read()
-        assert command.returncode == 0, output
+        assert command.returncode == code, output
         return output
 
     def close(self) -> None:
@@ -113,16 +113,22 @@ def test_the_node_process_hops_to_goals_and_survives_a_bad_one():
         probe.spin_until(lambda: all(m is not last for m in probe.joint_states[-21:]), 'ticks',
                          process)
         # two goals sent by the user command, one by one and as a sequence
-        assert 'sent 1 goal' in probe.command(
-            [os.path.join(BIN, 'bcr-hop'), 'goal', '--x', '0.04'], process)
-        assert 'sent 2 goal' in probe.command(
-            [os.path.join(BIN, 'bcr-hop'), 'goal', '--sequence', '0.07,0.01,0;0.09,0.01,0.1'],
-            process)
+        out = probe.command([os.path.join(BIN, 'bcr-hop'), 'goal', '--x', '0.04'], process)
+        assert 'sent 1 goal' in out and 'goal 1 (x=+0.040 y=+0.000 yaw=+0.00): started' in out
+        out = probe.command([os.path.join(BIN, 'bcr-hop'), 'goal', '--sequence',
+                             '0.07,0.01,0;0.09,0.01,0.1', '--wait-landed'], process)
+        assert 'sent 2 goal' in out and 'goal 1 (x=+0.070' in out and 'goal 2 (x=+0.090' in out
+        assert out.count(': landed (hop') == 2, out
         probe.spin_until(lambda: probe.diagnostics
                          and probe.diagnostics[-1]['hops_completed'] == '3'
                          and probe.diagnostics[-1]['mode'] == 'idle', 'three hops', process)
         final = probe.com[-1]
         np.testing.assert_allclose([final.point.x, final.point.y], [0.09, 0.01], atol=3e-3)
+        # a goal out of reach: the sender gets the full reason and exit code 1
+        out = probe.command([os.path.join(BIN, 'bcr-hop'), 'goal', '--x', '0.6'], process,
+                            code=1)
+        assert 'goal 1 (x=+0.600 y=+0.000 yaw=+0.00): rejected (infeasible): hop distance' in out
+        assert 'exceeds max_hop_distance=0.15 m' in out
         assert probe.diagnostics[-1]['planned_from'] == 'estimate'
         for array in probe.markers:
             assert array.markers

@@ -2,8 +2,10 @@
 
 One goal goes to ``hop_goal`` (``geometry_msgs/PoseStamped``), a sequence to ``hop_goals``
 (``geometry_msgs/PoseArray``). The command waits for the node to subscribe, sends, waits until
-the message is acknowledged (reliable QoS), and exits. Stamps are zero ("apply at the next
-tick"). Examples::
+the message is acknowledged (reliable QoS), then prints the node's verdict on each goal from
+``goal_status``: started (accepted and planned), or rejected with its full reason
+(``--wait-landed``: until its hop lands). It exits 1 on a rejection or a timeout. Stamps are
+zero ("apply at the next tick"). Examples::
 
     bcr-hop goal --x 0.05 --y 0 --yaw 0
     bcr-hop goal --sequence "0.05,0,0;0.10,0,0"
@@ -30,7 +32,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--frame', default='world', help='world frame id (default: world)')
     parser.add_argument('--namespace', default='', help="namespace of the node's topics")
     parser.add_argument('--timeout', type=float, default=10.0,
-                        help='how long to wait for the node to subscribe [s]')
+                        help='how long to wait for the node, and for each verdict [s]')
+    parser.add_argument('--wait-landed', action='store_true',
+                        help="wait until each goal's hop has landed")
+    parser.add_argument('--no-wait', action='store_true',
+                        help='only send (exit once the node has acknowledged the message)')
 
 
 def parse_sequence(text: str) -> list[tuple[float, float, float]]:
@@ -56,7 +62,7 @@ def parse_sequence(text: str) -> list[tuple[float, float, float]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Send the goal(s); return 0 when delivered, 1 when no node subscribed in time."""
+    """Send the goal(s); 0 when each started (or landed), 1 on a rejection or a timeout."""
     if args.sequence is not None and args.x is not None:
         raise ConfigError('give either --x/--y/--yaw or --sequence, not both')
     if args.sequence is None and args.x is None:
@@ -65,4 +71,5 @@ def run(args: argparse.Namespace) -> int:
              else [(args.x, args.y, args.yaw)])
     from bcr_hop_planner.ros.goal_client import send_goals
     return send_goals(goals, ground_z_m=args.z, frame_id=args.frame, namespace=args.namespace,
-                      timeout_s=args.timeout, as_sequence=args.sequence is not None)
+                      timeout_s=args.timeout, as_sequence=args.sequence is not None,
+                      wait=not args.no_wait, wait_landed=args.wait_landed)

@@ -100,7 +100,10 @@ class HopPlannerNode(Node):
         self.received_counts: dict[str, int] = {name: 0 for name in SUBSCRIPTIONS}
         self.ticks = 0
         self.clock = TickClock(config.control_rate_hz)
-        self.status = NodeStatus()
+        # goal_status: what happened to each goal, for the senders (bcr-hop goal waits on it)
+        self.pub_goal_status = self.create_publisher(
+            String, 'goal_status', QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.status = NodeStatus(lambda line: self.pub_goal_status.publish(String(data=line)))
         self._lock = threading.Lock()
         self._rate = config.control_rate_hz
         self._next_k = 0

@@ -7,6 +7,8 @@ per tick (sim time); ``/diagnostics`` is built from the tick and the node's coun
 
 from __future__ import annotations
 
+import json
+
 from typing import Any, Callable, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,8 +25,26 @@ REJECTION_WARN_S = 5.0  # /diagnostics is WARN for this long after a rejected go
 TRAJECTORY_SAMPLES_PER_TICK = 3  # the markers are complete 20 ticks after a plan starts
 
 
+def goal_event(event: str, goal: Any, stamp_ns: Optional[int], hop: int = 0,
+               reason: str = '', message: str = '') -> str:
+    """One ``goal_status`` line (JSON): what happened to a goal.
+
+    ``event``: ``'rejected'``, ``'started'`` (its hop began: the goal was accepted and planned)
+    or ``'landed'`` (its hop ended). ``goal``: the ``HopGoal`` (None when the message could not be
+    read as one). ``message`` is the full text of a rejection.
+    """
+    where = {} if goal is None else {
+        'x': float(goal.landing_midpoint_in_world[0]),
+        'y': float(goal.landing_midpoint_in_world[1]), 'yaw': float(goal.yaw)}
+    return json.dumps({'event': event, **where, 'hop': int(hop), 'stamp_ns': stamp_ns,
+                       'reason': reason, 'message': message})
+
+
 class NodeStatus:
     """What /diagnostics reports besides the tick: the last error and the last rejection.
+
+    Args:
+        publish_event: Called with each ``goal_status`` line (see :func:`goal_event`).
 
     Attributes:
         last_error: The last error text ('' if none).
@@ -32,15 +52,19 @@ class NodeStatus:
         last_rejection_ns: Node stamp of the last rejection [ns], or None.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, publish_event: Optional[Callable[[str], None]] = None) -> None:
         self.last_error = ''
         self.last_rejection = ''
         self.last_rejection_ns: Optional[int] = None
+        self.publish_event = publish_event
 
     def rejected(self, rejection: Any, stamp_ns: Optional[int]) -> None:
         """Remember ``rejection`` (a controller ``Rejection``) at node stamp ``stamp_ns``."""
         self.last_rejection = f'{rejection.reason}: {rejection.message}'
         self.last_rejection_ns = stamp_ns
+        if self.publish_event is not None:
+            self.publish_event(goal_event('rejected', rejection.goal, stamp_ns,
+                                          reason=rejection.reason, message=rejection.message))
 
 
 class TickPublisher:
@@ -72,6 +96,7 @@ class TickPublisher:
         self._log = log
         self._diagnostic_name = diagnostic_name
         self._trajectory_plan: Any = None
+        self._hop: Optional[tuple] = None  # (goal, hop index) of the hop in flight
         self._sampler: Optional[PolylineSampler] = None
         self._markers = ros_messages.ZmpMarkers(frame, TRAJECTORY_RESEND_S)
         self._raw_joint_state = raw_messages.RawJointState(joint_names)
@@ -109,7 +134,10 @@ class TickPublisher:
             stamp_ns, sample.com_position_in_world, sample.zmp_in_world,
             sample.support_polygon_in_world, ground_z, self.trajectories,
             None if self.trajectories is None else id(out.plan)))
+        self._goal_events(out, stamp_ns)
         if out.rejections:
+            for rejection in out.rejections[:-1]:  # each one on goal_status
+                self._status.rejected(rejection, stamp_ns)
             rejection = out.rejections[-1]
             self._status.rejected(rejection, stamp_ns)
             more = f' (+{len(out.rejections) - 1} more this tick)' if len(out.rejections) > 1 \
@@ -123,6 +151,24 @@ class TickPublisher:
             if out.error != self._status.last_error:
                 self._log('warning', 'tick_error', f'tick: {out.error}')
             self._status.last_error = out.error
+
+    def _goal_events(self, out: TickOutput, stamp_ns: int) -> None:
+        """``goal_status`` and log lines when a hop starts or lands."""
+        publish = self._status.publish_event
+        aborted = any(r.reason == 'liftoff_failed' for r in out.rejections)
+        if self._hop is not None and (out.new_plan or out.plan is None):
+            goal, hop = self._hop
+            self._hop = None
+            if not aborted:
+                self._log('info', 'goal', f'hop {hop} landed (goal {_where(goal)})', 0.0)
+                if publish is not None:
+                    publish(goal_event('landed', goal, stamp_ns, hop))
+        if out.new_plan and out.plan is not None:
+            self._hop = (out.plan.goal, out.hop_index)
+            self._log('info', 'goal', f'hop {out.hop_index} started (goal '
+                      f'{_where(out.plan.goal)}, planned from the {out.planned_from})', 0.0)
+            if publish is not None:
+                publish(goal_event('started', out.plan.goal, stamp_ns, out.hop_index))
 
     def _update_trajectories(self, out: TickOutput) -> None:
         if out.plan is not self._trajectory_plan:
@@ -202,3 +248,8 @@ def diagnostic_values(out: TickOutput, controller: Any, status: NodeStatus,
         **controller.contact_counts,
         **counters,
     }
+
+
+def _where(goal: Any) -> str:
+    x, y = goal.landing_midpoint_in_world
+    return f'x={x:+.3f} y={y:+.3f} yaw={goal.yaw:+.2f}'
