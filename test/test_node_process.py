@@ -214,3 +214,4 @@ def test_sigint_stops_the_node_with_exit_code_0_and_no_traceback(sim_time):
         output = process.stdout.read() if process.stdout else ''
     assert code == 0, output
     assert 'Traceback' not in output and 'Error' not in output, output
+    assert 'planner_node stopped: ' in output and ' ticks, 0 hops completed' in output, output

@@ -492,6 +492,13 @@ def main(args: Optional[list[str]] = None) -> int:
         code = 2
     finally:
         if node is not None:
+            summary = (f'planner_node stopped: {node.ticks} ticks, '
+                       f'{node.controller.hops_completed} hops completed, '
+                       f'{sum(node.controller.rejection_counts.values())} goals rejected')
+            if node.context.ok():
+                node.get_logger().info(summary)
+            else:  # the context is shut down: rosout is gone, the console is not
+                print(f'[INFO] [{node.get_name()}]: {summary}', flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
