@@ -77,8 +77,8 @@ def send_goals(goals: Sequence[tuple[float, float, float]], ground_z_m: float = 
         while publisher.get_subscription_count() == 0 or (
                 wait and node.count_publishers(prefix + 'goal_status') == 0):
             if time.monotonic() > deadline:
-                print(f'bcr-hop goal: no planner_node on {publisher.topic_name} after '
-                      f'{timeout_s} s (is it running, same ROS_DOMAIN_ID?)')
+                print(f'bcr-hop goal: no subscriber on {publisher.topic_name} after '
+                      f'{timeout_s} s (is planner_node running, same ROS_DOMAIN_ID?)')
                 return 1
             executor.spin_once(timeout_sec=0.05)
         if wait:  # let the goal_status subscription match before the verdicts come
