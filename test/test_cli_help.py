@@ -21,14 +21,14 @@ def test_help_lists_every_subcommand_with_its_summary(capsys):
         main(['--help'])
     assert exit_info.value.code == 0
     out = capsys.readouterr().out
-    for name, (_, summary) in SUBCOMMANDS.items():
+    for name, summary in SUBCOMMANDS.items():
         assert re.search(rf'^\s+{name}\s+{re.escape(summary)}$', out, re.MULTILINE), name
 
 
 def test_every_command_module_is_registered_and_has_the_command_interface():
     modules = sorted(path.stem for path in CLI.glob('*.py')
                      if path.stem not in ('__init__', 'main'))
-    registered = sorted(module for module, _ in SUBCOMMANDS.values())
+    registered = sorted(SUBCOMMANDS)
     helpers = [name for name in modules if name not in registered]
     for name in helpers:  # a helper module of the CLI is not a command: it has no HELP
         assert not hasattr(importlib.import_module(f'bcr_hop_planner.cli.{name}'), 'HELP'), name

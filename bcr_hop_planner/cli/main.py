@@ -14,23 +14,24 @@ from typing import Optional, Sequence
 
 from bcr_hop_planner.exceptions import BcrError
 
-# name -> (module in bcr_hop_planner.cli, one-line summary for `bcr-hop --help`). The summary is
-# kept here so that listing the commands imports none of them (test/test_cli_help.py checks
-# that every command module is listed and that the listing imports none).
+# command name (= its module in bcr_hop_planner.cli) -> one-line summary for `bcr-hop --help`.
+# The summary is kept here so that listing the commands imports none of them
+# (test/test_cli_help.py checks that every command module is listed and that the listing
+# imports none).
 SUBCOMMANDS = {
-    'plan': ('plan', 'plan one hop (the paper example or a goal) and print the table'),
-    'goal': ('goal', 'send hop goals (one, or a sequence) to a running planner_node'),
-    'demo': ('demo', 'run planner_node in sim-time lockstep on a hop sequence'),
-    'record': ('record', "record the planner node's input and output topics"),
-    'replay': ('replay', 'replay a recorded bag into a fresh in-process planner node'),
-    'plot': ('plot', 'write PNG plots'),
-    'sim': ('sim', 'hop the shipped robot in MuJoCo'),
-    'check': ('check', 'judge a recorded bag by whole-body inverse dynamics'),
+    'plan': 'plan one hop (the paper example or a goal) and print the table',
+    'goal': 'send hop goals (one, or a sequence) to a running planner_node',
+    'demo': 'run planner_node in sim-time lockstep on a hop sequence',
+    'record': "record the planner node's input and output topics",
+    'replay': 'replay a recorded bag into a fresh in-process planner node',
+    'plot': 'write PNG plots',
+    'sim': 'hop the shipped robot in MuJoCo',
+    'check': 'judge a recorded bag by whole-body inverse dynamics',
 }
 
 
 def _load(name: str):
-    return importlib.import_module(f'bcr_hop_planner.cli.{SUBCOMMANDS[name][0]}')
+    return importlib.import_module(f'bcr_hop_planner.cli.{name}')
 
 
 def strip_ros_args(argv: Sequence[str]) -> list[str]:
@@ -58,7 +59,7 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND',
                                 title='commands')
     chosen = next((arg for arg in argv if not arg.startswith('-')), None)
-    for name, (_, summary) in SUBCOMMANDS.items():
+    for name, summary in SUBCOMMANDS.items():
         if name == chosen:
             module = _load(name)
             p = sub.add_parser(name, help=summary, description=module.HELP)
