@@ -157,16 +157,21 @@ class Intake:
         """Wall clock: take the newest com_state sample, if any (call with the lock held)."""
         if self._com_subscription is None:
             return
+        latest = self._take_newest(self._com_subscription, Odometry, 'com_state')
+        if latest is not None:
+            self._take_com_state(latest)
+
+    def _take_newest(self, subscription: Any, msg_type: Any, topic: str) -> Any:
+        """Take every waiting message of a polled subscription (counted); the newest, or None."""
         latest = None
-        with self._com_subscription.handle:
+        with subscription.handle:
             while True:
-                taken = self._com_subscription.handle.take_message(Odometry, False)
+                taken = subscription.handle.take_message(msg_type, False)
                 if taken is None:
                     break
                 latest = taken[0]
-                self._counts['com_state'] += 1
-        if latest is not None:
-            self._take_com_state(latest)
+                self._counts[topic] += 1
+        return latest
 
     # ------------------------------------------------------------------ sole wrenches
     def wrench(self, side: str, msg: WrenchStamped) -> None:
@@ -196,14 +201,7 @@ class Intake:
     def poll_wrenches(self) -> None:
         """Wall clock: take the newest wrench of each sole, if any (call with the lock held)."""
         for side, subscription in self._wrench_subscriptions:
-            latest = None
-            with subscription.handle:
-                while True:
-                    taken = subscription.handle.take_message(WrenchStamped, False)
-                    if taken is None:
-                        break
-                    latest = taken[0]
-                    self._counts[f'{side}_foot_wrench'] += 1
+            latest = self._take_newest(subscription, WrenchStamped, f'{side}_foot_wrench')
             if latest is not None:
                 self._take_wrench(side, latest)
 
