@@ -160,9 +160,8 @@ class TouchdownSwitch:
                estimate: Optional[ComState]) -> tuple[str, str]:
         self.liftoff_failures += 1
         start = original.start
-        com = estimate if estimate is not None else original.sample(t - hops.plan_t0)
-        position = com.position_in_world if isinstance(com, ComState) else (
-            com.com_position_in_world)
+        position = (estimate.position_in_world if estimate is not None
+                    else original.sample(t - hops.plan_t0).com_position_in_world)
         hops.reference = StartState(ComState(position), start.left_foot, start.right_foot)
         hops.reference_serial = next(self._serials)
         hops.plan = None

@@ -130,10 +130,8 @@ class LandingReplan:
                                  for f in self.end_feet)
         centre = 0.5 * (self.end_feet[0].position_in_world[:2]
                         + self.end_feet[1].position_in_world[:2])
-        landing_sample = original.sample(p.T)
-        self._polygon = np.array(landing_sample.support_polygon_in_world)
-        self._polygon = self._polygon + (centre - 0.5 * (left.position_in_world[:2]
-                                                         + right.position_in_world[:2]))
+        # the landing soles only move vertically (to the measured ground): same polygon
+        self._polygon = np.array(original.sample(p.T).support_polygon_in_world)
         # two integrations of the linear ODE (superposition in xZT), x and y together
         step = h / STEPS
         # columns: (base x, base y, unit x, unit y): the measured start with xZT = xZ2, and
@@ -317,10 +315,16 @@ def replan_landing(plan: Any, t_touchdown: float, com: ComState,
     return best
 
 
+def _mid_flight(plan: Any) -> PlanSample:
+    """The plan at the middle of its flight (any instant of the ballistic flight would do)."""
+    p = plan.params
+    return plan.sample(p.T1 + 0.5 * (p.T2 - p.T1))
+
+
 def ballistic_velocity(plan: Any, t: float) -> np.ndarray:
     """The COM velocity of the planned flight continued ballistically to time t [m/s]."""
     p = plan.params
-    before = plan.sample(p.T1 + 0.5 * (p.T2 - p.T1))
+    before = _mid_flight(plan)
     return before.com_velocity_in_world - np.array([0.0, 0.0, p.gravity * (t - before.t)])
 
 
@@ -340,7 +344,7 @@ def flight_sample(plan: Any, t: float) -> PlanSample:
     p = plan.params
     if not t >= p.T2:
         raise ConfigError(f'flight_sample continues the flight after T2={p.T2} s, got t={t}')
-    before = plan.sample(p.T1 + 0.5 * (p.T2 - p.T1))  # any instant of the flight
+    before = _mid_flight(plan)
     g = p.gravity
     s2 = p.T2 - before.t
     at_t2 = (before.com_position_in_world + before.com_velocity_in_world * s2
