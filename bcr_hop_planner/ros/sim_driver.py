@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import os
-import random
 import time
 from typing import Callable, Optional, Sequence
 
@@ -32,6 +31,7 @@ import numpy as np
 
 from bcr_hop_planner.planning.config import FootGeometry, HopGoal
 from bcr_hop_planner.exceptions import BcrError
+from bcr_hop_planner.ros.replay import ros_domain_id
 from bcr_hop_planner.sim.closed_loop import ClosedLoopSim, PushSpec, SimResult, \
     sim_ik_weights
 from bcr_hop_planner.sim.mujoco_model import SimConfig
@@ -39,15 +39,6 @@ from bcr_hop_planner.sim.mujoco_model import SimConfig
 T0_NS = 1_000_000_000     # sim time of tick 0 [ns] (a zero stamp would mean "now")
 NS_PER_S = 1_000_000_000
 GOAL_WINDOW = 4  # goals sent ahead of the hop in flight (the node queues up to 16)
-
-
-def _domain_id() -> int:
-    value = os.environ.get('ROS_DOMAIN_ID', '')
-    if value.isdigit():
-        return int(value)
-    domain = random.randint(5, 95)
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    return domain
 
 
 class _Driver:
@@ -259,7 +250,7 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
     goals = list(goals)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     context = rclpy.Context()
-    rclpy.init(args=[], context=context, domain_id=_domain_id())
+    rclpy.init(args=[], context=context, domain_id=ros_domain_id())
     node = driver = None
     began = time.monotonic()
     try:
