@@ -380,7 +380,7 @@ def load_configured_robot(config: NodeConfig, urdf_xml: Optional[str] = None) ->
     from dataclasses import replace
 
     from bcr_hop_planner.robot.model import (default_urdf_path, describe, load_robot,
-                                             RobotConfig)
+                                             RobotConfig, RobotModel)
     frames = config.robot
     source = ({'urdf_xml': urdf_xml} if urdf_xml is not None
               else {'urdf_path': config.urdf_path or default_urdf_path()})
@@ -388,9 +388,10 @@ def load_configured_robot(config: NodeConfig, urdf_xml: Optional[str] = None) ->
                                frames.trunk_frame,
                                characteristic_length=frames.characteristic_length or 1.0)
     robot = load_robot(**source, config=robot_config)
-    if frames.characteristic_length == 0.0:
-        robot = load_robot(**source, config=replace(
-            robot_config, characteristic_length=float(describe(robot)['height_upright_m'])))
+    if frames.characteristic_length == 0.0:  # the same parsed model, with l from its height
+        robot = RobotModel(robot.model, replace(
+            robot_config, characteristic_length=float(describe(robot)['height_upright_m'])),
+            robot.urdf_xml)
     return robot
 
 
