@@ -334,10 +334,12 @@ class HopController:
             estimate_error = intake.take_estimate_error()
             if estimate_error:
                 errors.append(estimate_error)
-            goal = hops.plan.goal if hops.plan is not None else None
-            contact_event, reason = self._touchdown.update(t, hops, intake.fresh_estimate(t))
-            if reason:
-                rejections.append(intake.reject(t, reason, contact_event, goal))
+            if self._touchdown.monitor.samples:  # sole forces measured: contacts may switch
+                goal = hops.plan.goal if hops.plan is not None else None
+                contact_event, reason = self._touchdown.update(t, hops,
+                                                               intake.fresh_estimate(t))
+                if reason:
+                    rejections.append(intake.reject(t, reason, contact_event, goal))
             if hops.hop_ends(t):
                 hops.finish_hop()
             if hops.plan is None:
