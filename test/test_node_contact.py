@@ -89,3 +89,40 @@ def test_without_contact_sensing_the_node_does_not_take_the_wrenches(context):
         assert run.node.received_counts['left_foot_wrench'] == 0
     finally:
         run.close()
+
+
+def test_in_wall_clock_mode_the_wrenches_are_polled_by_the_control_thread(context):
+    """Wall clock: the sole wrenches come from the reader node, polled every tick."""
+    import time
+
+    import rclpy
+
+    from bcr_hop_planner.ros.node import HopPlannerNode
+    node = HopPlannerNode(context=context, parameter_overrides=[
+        Parameter('control_rate_hz', value=200), Parameter('lookahead', value=False),
+        Parameter('contact_sensing', value=True)])
+    probe = rclpy.create_node('wrench_probe', context=context)
+    try:
+        pubs = {side: probe.create_publisher(WrenchStamped, f'{side}_foot_wrench',
+                                             qos_profile_sensor_data)
+                for side in ('left', 'right')}
+        deadline = time.monotonic() + 10.0
+        while not all(pub.get_subscription_count() for pub in pubs.values()):
+            assert time.monotonic() < deadline, 'the reader never subscribed'
+            time.sleep(0.01)
+        monitor = node.controller._touchdown.monitor
+        while monitor.samples < 10:  # stamp 0: "at the last tick", so always fresh
+            assert time.monotonic() < deadline, 'no wrench taken in'
+            for side, frame in (('left', 'l_sole'), ('right', 'r_sole')):
+                pubs[side].publish(rm.wrench_stamped(0, frame, (0, 0, 0.5 * WEIGHT, 0, 0, 0)))
+            time.sleep(0.01)
+        assert monitor.in_contact('left') and monitor.in_contact('right')
+        assert node.received_counts['left_foot_wrench'] >= 5
+        pubs['left'].publish(rm.wrench_stamped(0, 'world', (0, 0, 1.0, 0, 0, 0)))
+        while node._intake.wrenches_rejected == 0:
+            assert time.monotonic() < deadline, 'the wrong frame was never refused'
+            time.sleep(0.01)
+        assert "must be in its sole frame 'l_sole'" in node.status.last_error
+    finally:
+        probe.destroy_node()
+        node.destroy_node()
