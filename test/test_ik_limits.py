@@ -73,12 +73,20 @@ def test_the_default_method_is_qp_and_a_bad_method_is_refused():
         IkWeights(acceleration_limit=-1.0)
 
 
-def test_the_sr_method_is_bit_identical_to_the_solver_before_qp():
+#: Largest accepted |q - q_reference| of the frozen SR-inverse run [m, rad]: the round-off of
+#: other numpy / scipy / pinocchio builds (measured 9.6e-10 with numpy 2.4.6, scipy 1.17.1,
+#: pin 4.1.0 against the reference's build). A real change of the SR path moves q far more:
+#: damping 1e-6 -> 1.1e-6 by 0.12, posture 0.01 -> 0.0101 by 3.5e-3, one iteration less by 0.23.
+SR_REFERENCE_TOLERANCE = 1e-8
+
+
+def test_the_sr_method_is_the_solver_before_qp():
     reference = np.load(os.path.join(ROOT, 'test', 'data', 'ik_sr_reference.npz'))
     now = reference_configurations(IkWeights(method='sr'))
     assert set(now) == set(reference.files)
     for name, configurations in now.items():
-        assert np.array_equal(configurations, reference[name]), name
+        assert configurations.shape == reference[name].shape, name
+        assert np.abs(configurations - reference[name]).max() <= SR_REFERENCE_TOLERANCE, name
 
 
 @pytest.mark.parametrize('name', sorted(HOPS))

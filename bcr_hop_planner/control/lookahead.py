@@ -166,8 +166,8 @@ class LookaheadProcess:
             if segment.plan is not None or segment.inputs is not None:
                 if segment.serial not in self._plans:
                     plan = segment.plan
-                    inputs = segment.inputs if plan is None else (plan.start, plan.goal,
-                                                                  plan.params, plan.feet)
+                    inputs = segment.inputs if plan is None else (
+                        plan.start, plan.goal, plan.params, plan.feet, plan.reference)
                     plans.append((segment.serial, *inputs))
                     self._plans[segment.serial] = True
                     while len(self._plans) > PLANS_KEPT:
@@ -317,9 +317,9 @@ def serve(conn: Connection) -> None:
             if robot_message is not None:
                 tools = load(robot_message)
                 plans.clear()
-            for serial, start, goal, params, feet in new_plans:
+            for serial, start, goal, params, feet, reference in new_plans:
                 try:
-                    plans[serial] = plan_hop(start, goal, params, feet)
+                    plans[serial] = plan_hop(start, goal, params, feet, reference=reference)
                 except Exception:  # noqa: BLE001 - its segment is not computed
                     plans[serial] = None
                 while len(plans) > PLANS_KEPT:

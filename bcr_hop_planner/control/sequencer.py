@@ -56,7 +56,7 @@ class NextHop:
     start_t: Optional[float]  # None: at the end of the hop in flight [s]
     result: Any  # has .result() -> (plan or None, exception or None, compute time [s])
     serial: int = 0  # names the plan in the lookahead's entries
-    inputs: Optional[tuple] = None  # (start, goal, params, feet) of plan_hop
+    inputs: Optional[tuple] = None  # (start, goal, params, feet, reference) of plan_hop
 
 
 class Done:
@@ -202,12 +202,18 @@ class HopSequencer:
             errors.append(f'COM estimate unusable, planned from the reference state: {exn}')
         params = self.params
         feet = self.pending_feet if self.pending_feet is not None else self.feet
+        # Where the published reference will be at the hop start: the plan's samples start
+        # there and join the plan from the estimate (HopParams.reference_blend).
+        reference = None
+        if source == 'estimate':
+            reference = (self.reference if plan is None else plan.end_start_state).com
         from bcr_hop_planner.planning.planner import plan_hop
 
         def job() -> tuple[Any, Optional[BaseException], float]:
             began = time.perf_counter()
             try:
-                return plan_hop(start, goal, params, feet), None, time.perf_counter() - began
+                return (plan_hop(start, goal, params, feet, reference=reference), None,
+                        time.perf_counter() - began)
             except Exception as exn:  # noqa: BLE001 - reported at the start tick
                 return None, exn, time.perf_counter() - began
 
@@ -217,7 +223,7 @@ class HopSequencer:
             failure = (None, exn, 0.0)
             future = Done(lambda: failure)
         self.next = NextHop(goal, source, None if plan is not None else t + ahead, future,
-                            next(self._serials), (start, goal, params, feet))
+                            next(self._serials), (start, goal, params, feet, reference))
 
     def planning_start(self, t: float, estimate: Optional[ComState]) -> tuple[StartState, str]:
         """Start state of a hop launched at ``t`` [s] and its source (see the module docstring).

@@ -29,7 +29,7 @@ _UPPER_BOUNDS = {
     'T1': 5.0, 'T2': 5.0, 'T': 10.0, 'z1': 3.0, 'z2': 3.0, 'zT': 3.0, 'beta': 50.0,
     'lift_height': 1.0, 'gravity': 50.0, 'zmp_margin': 0.2, 'fz_margin': 50.0,
     'max_hop_distance': 10.0, 'max_yaw_change': 2.0 * math.pi, 'max_ground_change': 2.0,
-    'end_tolerance': 1.0, 'end_velocity_tolerance': 10.0,
+    'end_tolerance': 1.0, 'end_velocity_tolerance': 10.0, 'reference_blend': 5.0,
 }
 _LOWER_BOUNDS = {'beta': 0.01, 'gravity': 0.1, 'z1': 0.01, 'z2': 0.01, 'zT': 0.01}
 
@@ -108,6 +108,12 @@ class HopParams:
             of the executed COM end position from the goal [m], > 0; beyond it the goal is
             out of reach of a ZMP that stays inside the feet (``InfeasibleGoal``).
         end_velocity_tolerance: The same for the end velocity [m/s], > 0.
+        reference_blend: A hop planned from a COM estimate that differs from the reference
+            where the previous hop ended: its published COM starts on that reference and
+            joins the plan within this time (position and velocity continuous;
+            :mod:`bcr_hop_planner.planning.blend`) [s], >= 0 (0: the reference steps onto
+            the estimate at the hop start). Lengthened, up to T1, until the blended ZMP stays
+            inside the take-off soles.
     """
 
     T1: float = 0.2
@@ -121,7 +127,7 @@ class HopParams:
     lift_height: float = 0.02
     gravity: float = 9.8
     zmp_margin: float = 0.005
-    fz_margin: float = 0.5
+    fz_margin: float = 5.0
     vertical_mode: str = 'default'
     zmp_mode: str = 'constrained'
     landing_correction: bool = True
@@ -132,13 +138,14 @@ class HopParams:
     max_ground_change: float = 0.05
     end_tolerance: float = 0.002
     end_velocity_tolerance: float = 0.05
+    reference_blend: float = 0.1
 
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
         for name in ('T1', 'T2', 'T', 'z1', 'z2', 'zT', 'beta', 'lift_height', 'gravity',
                      'zmp_margin', 'fz_margin', 'fz_window', 'max_hop_distance',
                      'max_yaw_change', 'max_ground_change', 'end_tolerance',
-                     'end_velocity_tolerance'):
+                     'end_velocity_tolerance', 'reference_blend'):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         for name, high in _UPPER_BOUNDS.items():
             if getattr(self, name) > high:
@@ -179,6 +186,9 @@ class HopParams:
                 f'<= 1e9), got q={self.q}')
         if self.lift_height < 0.0:
             raise ConfigError(f'lift_height must be >= 0 m, got lift_height={self.lift_height}')
+        if self.reference_blend < 0.0:
+            raise ConfigError(f'reference_blend must be >= 0 s, got reference_blend='
+                              f'{self.reference_blend}')
         if self.gravity <= 0.0:
             raise ConfigError(f'gravity must be > 0 m/s^2, got gravity={self.gravity}')
         if self.zmp_margin < 0.0:

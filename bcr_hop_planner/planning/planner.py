@@ -44,6 +44,7 @@ import numpy as np
 
 from bcr_hop_planner.planning.config import ComState, FootGeometry, FootPose, HopGoal, HopParams
 from bcr_hop_planner.planning.config import StartState
+from bcr_hop_planner.planning.blend import blended_sample, fit_reference_blend, ReferenceBlend
 from bcr_hop_planner.exceptions import ConfigError, InfeasibleGoal
 from bcr_hop_planner.planning.feet import support_polygon, swing_pose, wrap_angle, blend
 from bcr_hop_planner.planning.horizontal import BcrSystem, bcr_system, polygon_halfplanes
@@ -123,6 +124,10 @@ class HopPlan:
         end_feet: (left, right) landing placements.
         end_start_state: ``StartState(end_state, *end_feet)``, the start of the next hop.
         report: The plan's numbers.
+        reference: The COM state the published reference was in at the hop start when it
+            differs from ``start.com`` (None: the plan starts on it).
+        reference_blend: The offset from the plan to ``reference`` that the samples fade out
+            (:mod:`bcr_hop_planner.planning.blend`), or None.
     """
 
     params: HopParams
@@ -136,6 +141,8 @@ class HopPlan:
     end_feet: tuple[FootPose, FootPose]
     end_start_state: StartState
     report: PlanReport
+    reference: Optional[ComState] = None
+    reference_blend: Optional[ReferenceBlend] = None
 
     def __init__(self, params: HopParams, start: StartState, goal: HopGoal, feet: FootGeometry,
                  vertical: VerticalProfile, system: BcrSystem, zmp: dict, grids: dict,
@@ -258,6 +265,7 @@ class HopPlan:
                 right, True, True, self._start_yaw + self._yaw_change, 1.0, 0.0,
                 self._polygon_landing)
         pos, vel, acc = self._com(t)
+        blend_now = self.reference_blend is not None and t < self.reference_blend.duration_s
         w_w0, w_a = self._weights(t)
         yaw = self._start_yaw + self._yaw_change * blend(t / p.T)[0]
         if t <= p.T1:
@@ -267,6 +275,11 @@ class HopPlan:
             zmp = np.array([zx, zy, self.vertical.ground_takeoff])
             polygon = self._polygon_takeoff
             contact = True
+            if blend_now:
+                return blended_sample(
+                    PlanSample(t, phase, np.array(pos), np.array(vel), np.array(acc), zmp, left,
+                               right, contact, contact, yaw, w_w0, w_a, polygon),
+                    self.reference_blend, self.vertical.ground_takeoff, p.gravity)
         elif t < p.T2:
             phase = 'flight'
             lp, ly = swing_pose(self.start.left_foot, self.end_feet[0], t, p.T1, p.T2,
@@ -307,7 +320,8 @@ def _w2_half(coeffs: tuple, h: float, n: int, ground: float, g: float) -> np.nda
 
 
 def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
-             feet: FootGeometry = FootGeometry(), *, force_qp: bool = False) -> HopPlan:
+             feet: FootGeometry = FootGeometry(), *, force_qp: bool = False,
+             reference: Optional[ComState] = None) -> HopPlan:
     """Plan one hop from ``start`` to ``goal``.
 
     Args:
@@ -316,6 +330,10 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
         params: Hop parameters.
         feet: Foot geometry.
         force_qp: Constrained mode only: always solve the QP with OSQP (benchmarks, tests).
+        reference: Where the published COM reference is at the hop start (the previous
+            hop's end state) when ``start.com`` is an estimate that differs from it; the
+            samples then start on it and join the plan within ``params.reference_blend``
+            (:mod:`bcr_hop_planner.planning.blend`). None: they start on the plan.
 
     Returns:
         The plan.
@@ -329,10 +347,21 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
                               ('params', params, HopParams), ('feet', feet, FootGeometry)):
         if not isinstance(value, kind):
             raise ConfigError(f'{name} must be a {kind.__name__}, got {type(value).__name__}')
+    if reference is not None and not isinstance(reference, ComState):
+        raise ConfigError(f'reference must be a ComState or None, got {type(reference).__name__}')
     _check_reach(start, goal, params)
     try:
         with np.errstate(over='raise', divide='raise', invalid='raise', under='ignore'):
-            return _plan_hop(start, goal, params, feet, force_qp)
+            plan = _plan_hop(start, goal, params, feet, force_qp)
+            if reference is not None:
+                plan.reference = reference
+                pos, vel, _ = plan._com(0.0)
+                plan.reference_blend = fit_reference_blend(
+                    reference, np.array(pos), np.array(vel), params, plan._polygon_takeoff,
+                    lambda blend, t: blended_sample(plan.sample(t), blend,
+                                                    plan.vertical.ground_takeoff,
+                                                    params.gravity).zmp_in_world)
+            return plan
     except (ArithmeticError, np.linalg.LinAlgError) as exn:
         raise InfeasibleGoal(
             f'numerical failure while planning ({type(exn).__name__}: {exn}); the hop '

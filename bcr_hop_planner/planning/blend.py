@@ -1,0 +1,140 @@
+"""Continuity of the COM reference at a hop start planned from an estimate.
+
+BCR plans each hop from the measured COM state (``StartState.com``), which is not where the
+published reference of the previous hop ended: a step in the published COM there is a step in
+the joint commands (in the demo, a 0.2 mm / 0.03 m/s step at every hop boundary gave one tick
+of Fz = -2.7 m g and 20 ms of ZMP outside the soles). The plan stays BCR from the estimate, and
+its samples carry the offset to the old reference, faded out over ``duration_s``:
+
+.. math::
+    e(t) = (\\Delta p + \\Delta v\\, t)\\, \\sigma(t / \\tau),
+    \\quad \\sigma(s) = 1 - (10 s^3 - 15 s^4 + 6 s^5)
+
+so that the published position and velocity at t = 0 are the old reference's and from ``tau``
+on the plan's; the acceleration stays bounded (it may step, as the ZMP may: the plan's relaxed
+initial ZMP). Blending the acceleration too was measured worse: on the demo, a hop started
+from rest then has its ZMP start under the COM and overshoot, 28 ms outside the soles.
+The ZMP of a sample is recomputed from the blended COM with the plan's relation ``a_xy = w^2 (c_xy - zmp_xy)``, ``w^2 = (a_z + g) / (c_z - ground)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+import math
+from typing import Optional
+
+import numpy as np
+
+from bcr_hop_planner.exceptions import ConfigError
+from bcr_hop_planner.planning.config import as_vector, ComState, HopParams
+from bcr_hop_planner.planning.horizontal import polygon_halfplanes
+from bcr_hop_planner.planning.sample import PlanSample
+
+
+@dataclass(frozen=True)
+class ReferenceBlend:
+    """The offset (old reference - plan) at t = 0 and the time over which it fades out.
+
+    Attributes:
+        position_offset: Delta p, world frame [m], (3,).
+        velocity_offset: Delta v [m/s], (3,).
+        duration_s: tau [s], > 0.
+    """
+
+    position_offset: np.ndarray
+    velocity_offset: np.ndarray
+    duration_s: float
+
+    def __post_init__(self) -> None:
+        """Validate (finite vectors, duration > 0) and freeze."""
+        for name in ('position_offset', 'velocity_offset'):
+            object.__setattr__(self, name, as_vector(name, getattr(self, name), 3))
+        duration = float(self.duration_s)
+        if not math.isfinite(duration) or duration <= 0.0:
+            raise ConfigError(f'blend duration_s must be finite and > 0 s, got {duration}')
+        object.__setattr__(self, 'duration_s', duration)
+
+    def offset(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(e, e', e'')`` at ``t`` [s] (zeros from ``duration_s`` on)."""
+        tau = self.duration_s
+        if t >= tau:
+            zero = np.zeros(3)
+            return zero, zero.copy(), zero.copy()
+        s = max(t, 0.0) / tau
+        s2, s3 = s * s, s * s * s
+        sigma = 1.0 - s3 * (10.0 - 15.0 * s + 6.0 * s2)
+        d_sigma = -30.0 * s2 * (1.0 - s) ** 2 / tau
+        dd_sigma = -60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (tau * tau)
+        poly = self.position_offset + self.velocity_offset * max(t, 0.0)
+        velocity = self.velocity_offset
+        return (poly * sigma, velocity * sigma + poly * d_sigma,
+                2.0 * velocity * d_sigma + poly * dd_sigma)
+
+
+def blended_sample(sample: PlanSample, blend: ReferenceBlend, ground_z: float,
+                   gravity: float) -> PlanSample:
+    """``sample`` with the blend's offset added to its COM, and its ZMP made consistent.
+
+    Args:
+        sample: A support-phase sample of the plan at ``sample.t``.
+        blend: The offset to add.
+        ground_z: Ground height under the support [m].
+        gravity: g [m/s^2].
+    """
+    e, de, dde = blend.offset(sample.t)
+    position = sample.com_position_in_world + e
+    velocity = sample.com_velocity_in_world + de
+    acceleration = sample.com_acceleration_in_world + dde
+    zmp = sample.zmp_in_world
+    if zmp is not None:
+        w2 = (acceleration[2] + gravity) / max(position[2] - ground_z, 1e-9)
+        if w2 > 0.0:
+            zmp = np.array([position[0] - acceleration[0] / w2,
+                            position[1] - acceleration[1] / w2, zmp[2]])
+    return replace(sample, com_position_in_world=position, com_velocity_in_world=velocity,
+                   com_acceleration_in_world=acceleration, zmp_in_world=zmp)
+
+
+#: Lengthening factors of ``HopParams.reference_blend`` tried until the blended ZMP stays
+#: inside the take-off soles (each capped at T1), and the instants checked per try.
+BLEND_STRETCHES = (1.0, 1.5, 2.0, 3.0)
+BLEND_CHECKS = 20
+
+
+def fit_reference_blend(reference: ComState, position: np.ndarray, velocity: np.ndarray,
+                        params: HopParams, polygon: np.ndarray,
+                        zmp_of: Callable[[ReferenceBlend, float], np.ndarray]
+                        ) -> Optional[ReferenceBlend]:
+    """The blend from a plan starting at ``(position, velocity)`` to ``reference``.
+
+    Args:
+        reference: Where the published reference is at the hop start.
+        position: The plan's COM at t = 0 [m]; velocity: its velocity [m/s].
+        params: The hop's parameters (``reference_blend``, ``T1``).
+        polygon: The take-off support polygon (CCW, (N, 2)) [m].
+        zmp_of: ``zmp_of(blend, t)``: the blended sample's ZMP at ``t`` [m].
+
+    Returns:
+        None when the offset is zero or ``params.reference_blend`` is 0; else the shortest
+        ``reference_blend * stretch`` (capped at T1) whose ZMP stays inside ``polygon`` on
+        ``BLEND_CHECKS`` instants, or the one of duration T1.
+    """
+    offsets = (reference.position_in_world - position, reference.velocity_in_world - velocity)
+    if params.reference_blend <= 0.0 or not any(np.any(o) for o in offsets):
+        return None
+    normals, bounds = polygon_halfplanes(polygon, 0.0)
+    blend = None
+    for stretch in BLEND_STRETCHES:
+        duration = min(params.reference_blend * stretch, params.T1)
+        blend = ReferenceBlend(*offsets, duration)
+        if all(np.all(normals @ zmp_of(blend, t)[:2] <= bounds)
+               for t in np.linspace(0.0, duration, BLEND_CHECKS, endpoint=False)):
+            break
+        if duration >= params.T1:
+            break
+    return blend
+
+
+__all__ = ['BLEND_CHECKS', 'BLEND_STRETCHES', 'ReferenceBlend', 'blended_sample',
+           'fit_reference_blend']
