@@ -50,7 +50,7 @@
       max_ground_change: 0.05  # [m] Largest height difference between take-off and landing ground, >= 0
       end_tolerance: 0.002  # [m] Constrained mode with landing correction: largest accepted distance of the executed COM end position from the goal, > 0; beyond it the goal is out of reach of a ZMP that stays inside the feet (InfeasibleGoal)
       end_velocity_tolerance: 0.05  # [m/s] The same for the end velocity, > 0
-      reference_blend: 0.1  # [s] A hop planned from a COM estimate that differs from the reference where the previous hop ended: its published COM starts on that reference and joins the plan within this time (position, velocity and acceleration continuous; :mod:`bcr_hop_planner.planning.blend`), >= 0 (0: the reference steps onto the estimate at the hop start). Lengthened, up to T1, until the blended ZMP stays inside the take-off soles
+      reference_blend: 0.1  # [s] A hop planned from a COM estimate that differs from the reference where the previous hop ended: its published COM starts on that reference and joins the plan within this time (position and velocity continuous; :mod:`bcr_hop_planner.planning.blend`), >= 0 (0: the reference steps onto the estimate at the hop start). Lengthened, up to T1, until the blended ZMP stays inside the take-off soles
     feet:
       length: 0.1  # [m] Sole length along the foot's x axis, > 0
       width: 0.055  # [m] Sole width along the foot's y axis, > 0
@@ -74,4 +74,3 @@
       acceleration_limit: 5000.0  # [rad/s^2] 'qp': bound on every joint's acceleration a_max, > 0. The URDF has none. The plans' flight foot trajectories need ~1,800 rad/s^2 at hip and knee (5 cm forward hop, benchmarks/ik_limits.py); below that the soles fall behind and the COM and base follow them off the plan (1000: COM 12 mm off). 5000 keeps COM and soles within 2e-6 m on the five hop kinds and the largest torque within ~2x the URDF efforts (SR-inverse: 25x)
       braking_fraction: 0.5  # [-] 'qp': the deceleration with which a joint may approach a position limit, as a fraction of acceleration_limit, in (0, 1]
       active_set_passes: 12  # [-] 'qp': active-set passes of each box-constrained step, >= 1
-      acceleration_weight: 0.0  # [-] acceleration weight

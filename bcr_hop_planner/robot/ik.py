@@ -136,12 +136,10 @@ class IkWeights:
     acceleration_limit: float = 5000.0
     braking_fraction: float = 0.5
     active_set_passes: int = 12
-    acceleration_weight: float = 0.0
 
     def __post_init__(self) -> None:
         """Validate: finite, non-negative weights; positive damping and tolerances."""
-        for name in ('com', 'feet', 'trunk_attitude', 'angular_momentum', 'posture',
-                     'acceleration_weight'):
+        for name in ('com', 'feet', 'trunk_attitude', 'angular_momentum', 'posture'):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0.0:
                 raise IkError(f'IK weight {name} must be finite and >= 0, got {name}={value}')
@@ -376,9 +374,8 @@ class WeightedIk:
         model, data = self._model, self._data
         if qp:
             joints_prev = q_prev[self._joint_q]
-            velocity_prev = self._velocity_memory.recall(key, joint_velocity_prev)
             lower, upper = tick_displacement_bounds(
-                joints_prev, velocity_prev, dt,
+                joints_prev, self._velocity_memory.recall(key, joint_velocity_prev), dt,
                 self._position_lower, self._position_upper, self._velocity_limit,
                 w.acceleration_limit, w.braking_fraction)
             # Absolute bounds of this tick, exactly inside the position limits (round-off).
@@ -419,9 +416,6 @@ class WeightedIk:
         sole_tol2 = w.sole_tolerance ** 2
         soft_tol2 = w.soft_tolerance ** 2
         local = pin.LOCAL
-        smooth = (w.acceleration_weight ** 2 if qp and velocity_prev is not None else 0.0)
-        if smooth:
-            carried = velocity_prev * dt  # the joints' displacement at constant velocity
         q = q_prev
         iterations = 0
         last_step = math.inf
@@ -470,9 +464,6 @@ class WeightedIk:
             np.matmul(jac.T, werr, out=self._rhs[:, 0])
             np.matmul(hessian, posture_step, out=self._rhs[:, 1])
             self._rhs[:, 1] -= w.damping * posture_step
-            if smooth:  # (w_a dt^2 a)^2 with a the joint acceleration of this tick
-                hessian.flat[joint_v * (self.robot.nv + 1)] += smooth
-                self._rhs[joint_v, 0] += smooth * (carried - displacement[joint_v])
             try:
                 solution = _solve_spd(hessian, self._rhs)
                 step = solution[:, 0] + posture_step - solution[:, 1]
