@@ -5,6 +5,8 @@ node, the CLI, a user's script) can catch one type and report its message, which
 the offending value and, where there is one, the fix.
 """
 
+from __future__ import annotations
+
 
 class BcrError(Exception):
     """Root of every error raised by bcr_hop_planner."""
@@ -20,13 +22,17 @@ class InfeasibleGoal(BcrError):
     Attributes:
         condition: Short machine-readable name of the violated condition.
         amount: By how much it is violated, in the condition's own unit (positive = violated).
+        nearest_landing: For a goal out of reach: the reachable landing midpoint (x, y) [m]
+            nearest to it on the ray from the take-off midpoint, or None.
     """
 
-    def __init__(self, message: str, condition: str = '', amount: float = float('nan')):
-        """Store the message, the violated condition and its amount."""
+    def __init__(self, message: str, condition: str = '', amount: float = float('nan'),
+                 nearest_landing: tuple[float, float] | None = None):
+        """Store the message, the violated condition, its amount and the nearest landing."""
         super().__init__(message)
         self.condition = condition
         self.amount = amount
+        self.nearest_landing = nearest_landing
 
 
 class ModelError(BcrError):

@@ -87,7 +87,7 @@ def varied_scenarios() -> list[Scenario]:
 
 
 def unreachable_scenarios() -> list[Scenario]:
-    """Well-formed goals that no plan with the ZMP inside the feet reaches (default params)."""
+    """Goals the given timing cannot reach with the ZMP in the feet (``timing='fixed'``)."""
     rest = standing_start(FEET)
     return [
         Scenario('forward_9cm', rest, _goal(0.09, 0.0)),

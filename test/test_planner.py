@@ -402,7 +402,7 @@ def test_goals_beyond_the_reach_limits_raise_naming_the_limit(goal, condition):
 def test_unreachable_goals_raise_instead_of_planning_outside_the_feet():
     for scenario in unreachable_scenarios():
         with pytest.raises(InfeasibleGoal) as info:
-            plan_hop(scenario.start, scenario.goal)
+            plan_hop(scenario.start, scenario.goal, HopParams(timing='fixed'))
         assert info.value.condition in ('end_tolerance', 'end_velocity_tolerance',
                                         'max_hop_distance'), scenario.name
         assert info.value.amount > 0.0

@@ -21,6 +21,7 @@ from bcr_hop_planner.exceptions import ConfigError
 
 VERTICAL_MODES = ('default', 'paper')
 ZMP_MODES = ('constrained', 'closed_form')
+TIMING_MODES = ('auto', 'fixed')
 MIN_PHASE_DURATION = 0.01  # [s] shortest support or flight phase accepted
 
 # Plausible upper bounds of HopParams fields (the same as the ROS parameter ranges): beyond
@@ -30,6 +31,8 @@ _UPPER_BOUNDS = {
     'lift_height': 1.0, 'gravity': 50.0, 'zmp_margin': 0.2, 'fz_margin': 50.0,
     'max_hop_distance': 10.0, 'max_yaw_change': 2.0 * math.pi, 'max_ground_change': 2.0,
     'end_tolerance': 1.0, 'end_velocity_tolerance': 10.0,
+    'max_takeoff_duration': 5.0, 'max_landing_duration': 5.0, 'max_flight_apex': 1.0,
+    'min_com_height': 3.0, 'max_com_height': 3.0, 'max_com_offset': 1.0,
 }
 _LOWER_BOUNDS = {'beta': 0.01, 'gravity': 0.1, 'z1': 0.01, 'z2': 0.01, 'zT': 0.01}
 
@@ -108,6 +111,19 @@ class HopParams:
             of the executed COM end position from the goal [m], > 0; beyond it the goal is
             out of reach of a ZMP that stays inside the feet (``InfeasibleGoal``).
         end_velocity_tolerance: The same for the end velocity [m/s], > 0.
+        timing: ``'auto'`` (a goal the given T1, T2, T cannot reach gets the fastest timing
+            within the bounds below, and ZMP targets anywhere in the feet) or ``'fixed'``
+            (the given timing only, the paper's method).
+        max_takeoff_duration: Auto timing: longest take-off support T1 [s], > 0.
+        max_landing_duration: Auto timing: longest landing support T - T2 [s], > 0.
+        max_flight_apex: Auto timing: highest rise of the COM above its lift-off height in
+            flight [m], > 0; it bounds the flight time T2 - T1.
+        min_com_height: Auto timing: squat depth, the lowest COM height above the ground
+            in a support phase [m], > 0.
+        max_com_height: Auto timing: leg extension, the highest COM height above the ground
+            in a support phase [m], > min_com_height.
+        max_com_offset: Auto timing: largest horizontal distance of the COM from the feet
+            midpoint at lift-off and at landing (the legs' reach) [m], > 0.
     """
 
     T1: float = 0.2
@@ -127,18 +143,26 @@ class HopParams:
     landing_correction: bool = True
     rkg_steps_per_phase: int = 100
     fz_window: float = 0.25
-    max_hop_distance: float = 0.15
+    max_hop_distance: float = 0.28
     max_yaw_change: float = 0.8
     max_ground_change: float = 0.05
     end_tolerance: float = 0.002
     end_velocity_tolerance: float = 0.05
+    timing: str = 'auto'
+    max_takeoff_duration: float = 0.4
+    max_landing_duration: float = 0.4
+    max_flight_apex: float = 0.04
+    min_com_height: float = 0.2
+    max_com_height: float = 0.288
+    max_com_offset: float = 0.089
 
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
         for name in ('T1', 'T2', 'T', 'z1', 'z2', 'zT', 'beta', 'lift_height', 'gravity',
                      'zmp_margin', 'fz_margin', 'fz_window', 'max_hop_distance',
                      'max_yaw_change', 'max_ground_change', 'end_tolerance',
-                     'end_velocity_tolerance'):
+                     'end_velocity_tolerance', 'max_takeoff_duration', 'max_landing_duration',
+                     'max_flight_apex', 'min_com_height', 'max_com_height', 'max_com_offset'):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         for name, high in _UPPER_BOUNDS.items():
             if getattr(self, name) > high:
@@ -200,6 +224,16 @@ class HopParams:
         for name in ('end_tolerance', 'end_velocity_tolerance'):
             if getattr(self, name) <= 0.0:
                 raise ConfigError(f'{name} must be > 0, got {name}={getattr(self, name)}')
+        for name in ('max_takeoff_duration', 'max_landing_duration', 'max_flight_apex',
+                     'min_com_height', 'max_com_offset'):
+            if getattr(self, name) <= 0.0:
+                raise ConfigError(f'{name} must be > 0, got {name}={getattr(self, name)}')
+        if self.max_com_height <= self.min_com_height:
+            raise ConfigError(
+                f'max_com_height must be > min_com_height, got max_com_height='
+                f'{self.max_com_height}, min_com_height={self.min_com_height}')
+        if self.timing not in TIMING_MODES:
+            raise ConfigError(f'timing must be one of {TIMING_MODES}, got {self.timing!r}')
         if self.vertical_mode not in VERTICAL_MODES:
             raise ConfigError(
                 f'vertical_mode must be one of {VERTICAL_MODES}, got {self.vertical_mode!r}')

@@ -51,6 +51,8 @@ from bcr_hop_planner.planning.horizontal import correct_constrained, relax_const
 from bcr_hop_planner.planning.report import PlanReport
 from bcr_hop_planner.planning.rkg import gill_prefix_maps
 from bcr_hop_planner.planning.sample import PlanSample, sole_transform
+from bcr_hop_planner.planning.targets import correct_free_targets, free_target_maps
+from bcr_hop_planner.planning.timing import plan_timed
 from bcr_hop_planner.planning.vertical import plan_vertical, poly_on_grid, VerticalProfile
 
 _EMPTY_POLYGON = np.zeros((0, 2))
@@ -307,8 +309,13 @@ def _w2_half(coeffs: tuple, h: float, n: int, ground: float, g: float) -> np.nda
 
 
 def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
-             feet: FootGeometry = FootGeometry(), *, force_qp: bool = False) -> HopPlan:
+             feet: FootGeometry = FootGeometry(), *, force_qp: bool = False,
+             explain: bool = True) -> HopPlan:
     """Plan one hop from ``start`` to ``goal``.
+
+    With ``params.timing == 'auto'`` (constrained mode with landing correction) a goal that
+    the given T1, T2, T cannot reach gets the fastest timing within the robot's bounds
+    (:mod:`bcr_hop_planner.planning.timing`); the returned plan's ``params`` carry it.
 
     Args:
         start: Measured start state (COM may move; current sole placements).
@@ -316,6 +323,8 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
         params: Hop parameters.
         feet: Foot geometry.
         force_qp: Constrained mode only: always solve the QP with OSQP (benchmarks, tests).
+        explain: Auto timing: a rejection names the nearest reachable landing point (a
+            bisection along the ray to the goal, ~10-30 ms); False skips it.
 
     Returns:
         The plan.
@@ -329,10 +338,23 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
                               ('params', params, HopParams), ('feet', feet, FootGeometry)):
         if not isinstance(value, kind):
             raise ConfigError(f'{name} must be a {kind.__name__}, got {type(value).__name__}')
-    _check_reach(start, goal, params)
+    if not (params.timing == 'auto' and params.zmp_mode == 'constrained'
+            and params.landing_correction):
+        _check_reach(start, goal, params)
+        return _plan_checked(start, goal, params, feet, force_qp)
+
+    def plan_fn(goal_: HopGoal, params_: HopParams, free_targets: bool) -> HopPlan:
+        _check_reach(start, goal_, params_)
+        return _plan_checked(start, goal_, params_, feet, force_qp, free_targets)
+    return plan_timed(start, goal, params, plan_fn, explain)
+
+
+def _plan_checked(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
+                  force_qp: bool, free_targets: bool = False) -> HopPlan:
+    """:func:`_plan_hop` with arithmetic failures turned into InfeasibleGoal."""
     try:
         with np.errstate(over='raise', divide='raise', invalid='raise', under='ignore'):
-            return _plan_hop(start, goal, params, feet, force_qp)
+            return _plan_hop(start, goal, params, feet, force_qp, free_targets)
     except (ArithmeticError, np.linalg.LinAlgError) as exn:
         raise InfeasibleGoal(
             f'numerical failure while planning ({type(exn).__name__}: {exn}); the hop '
@@ -341,7 +363,7 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
 
 
 def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
-              force_qp: bool) -> HopPlan:
+              force_qp: bool, free_targets: bool = False) -> HopPlan:
     """The body of :func:`plan_hop` (inputs already checked)."""
     g = params.gravity
     com = start.com
@@ -442,6 +464,17 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
             used_qp = True
             iterations = 2
         ends = end_state(xi_exec)
+        if free_targets and params.zmp_mode == 'constrained' and not (
+                np.hypot(*(ends[0] - desired)) <= params.end_tolerance
+                and np.hypot(*(ends[1] - desired_v)) <= params.end_velocity_tolerance):
+            # auto timing: the ZMP targets xZ1, xZ2 move inside the feet too (planning/targets)
+            base, jac = free_target_maps(pe1, pe3, flight, x0[:2], v0[:2])
+            u = correct_free_targets(base, jac, target, np.vstack([xi_exec[:2], zmp1, zmp2]),
+                                     (a1, b1), (a3, b3), e2)
+            xi_exec = np.vstack([u[:2], xi_exec[2:]])
+            zmp1, zmp2 = u[2], u[3]
+            used_qp = True
+            iterations = 3
 
     # executed trajectory on the grids
     y0 = np.array([x0[:2], v0[:2], zmp1, xi_exec[0]])
@@ -492,7 +525,9 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
                 f'goal out of reach: with the ZMP {params.zmp_margin} m inside the feet the COM '
                 f'ends {miss:.4f} m from the goal (end_tolerance={params.end_tolerance} m) '
                 f'with a velocity error of {miss_v:.3f} m/s (end_velocity_tolerance='
-                f'{params.end_velocity_tolerance} m/s); hop less far, or lengthen T - T2',
+                f'{params.end_velocity_tolerance} m/s); hop less far'
+                + (", or lengthen T - T2 (or let the planner choose: timing='auto')"
+                   if params.timing == 'fixed' else ''),
                 condition='end_tolerance' if miss > params.end_tolerance
                 else 'end_velocity_tolerance',
                 amount=miss - params.end_tolerance if miss > params.end_tolerance

@@ -96,7 +96,9 @@ _RANGES: dict[str, tuple[float, float]] = {
     'lift_height': (0.0, 1.0), 'gravity': (0.1, 50.0), 'zmp_margin': (0.0, 0.2),
     'fz_margin': (0.0, 50.0), 'rkg_steps_per_phase': (2, 100000), 'fz_window': (0.0, 1.0),
     'max_hop_distance': (0.0, 10.0), 'max_yaw_change': (0.0, 2.0 * math.pi),
-    'max_ground_change': (0.0, 2.0),
+    'max_ground_change': (0.0, 2.0), 'max_takeoff_duration': (0.01, 5.0),
+    'max_landing_duration': (0.01, 5.0), 'max_flight_apex': (0.0, 1.0),
+    'min_com_height': (0.0, 3.0), 'max_com_height': (0.0, 3.0), 'max_com_offset': (0.0, 1.0),
     'length': (0.01, 1.0), 'width': (0.01, 1.0), 'half_separation': (0.005, 1.0),
 }
 # Ranges of the IkWeights fields (ik.<field>).
@@ -110,6 +112,7 @@ _IK_RANGES: dict[str, tuple[float, float]] = {
     'active_set_passes': (1, 100),
 }
 _CHOICES = {'vertical_mode': ('default', 'paper'), 'zmp_mode': ('constrained', 'closed_form'),
+            'timing': ('auto', 'fixed'),
             'method': IK_METHODS}
 _ATTRIBUTE = re.compile(r'^        (\w+): (.*)$')
 _UNIT = re.compile(r'\s*\[(?!\s*-?[\d.]+\s*,)([^\]]+)\]')
