@@ -20,6 +20,7 @@ from bcr_hop_planner.exceptions import BcrError
 # imports none).
 SUBCOMMANDS = {
     'plan': 'plan one hop (the paper example or a goal) and print the table',
+    'reach': 'print (and plot) the farthest landing distance in each direction',
     'goal': 'send hop goals (one, or a sequence) to a running planner_node',
     'demo': 'run planner_node in sim-time lockstep on a hop sequence',
     'record': "record the planner node's input and output topics",

@@ -151,7 +151,7 @@ class HopParams:
     timing: str = 'auto'
     max_takeoff_duration: float = 0.4
     max_landing_duration: float = 0.4
-    max_flight_apex: float = 0.04
+    max_flight_apex: float = 0.045
     min_com_height: float = 0.2
     max_com_height: float = 0.288
     max_com_offset: float = 0.089

@@ -98,7 +98,7 @@ def check_bounds(plan, params: HopParams) -> None:
     if offset > params.max_com_offset + 1e-9:
         raise InfeasibleGoal(
             f'the COM would be {offset:.4f} m from the feet midpoint at lift-off or landing, '
-            f'beyond max_com_offset={params.max_com_offset} m (the legs\' reach)',
+            f"beyond max_com_offset={params.max_com_offset} m (the legs' reach)",
             condition='com_offset', amount=offset - params.max_com_offset)
 
 
