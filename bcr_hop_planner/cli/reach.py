@@ -26,7 +26,7 @@ NAMED_DIRECTIONS = {  # name -> angle from the feet's forward axis, counter-cloc
 }
 SCAN_STEP = 0.02  # [m]
 BISECTION_STEPS = 7
-PLOT_DIRECTIONS = 24
+PLOT_DIRECTIONS = 16
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
