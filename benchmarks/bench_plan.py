@@ -3,7 +3,7 @@
 Run: ``.venv/bin/python benchmarks/bench_plan.py [--n 1000]``. Prints the median and p99 of
 1000 plans per variant, side by side, with ratios to the default variant, then the cost of
 ``HopPlan.sample(t)`` (which the node calls at 1 kHz). Goal: default plan median <= 1 ms,
-sample < 50 us.
+sample < 50 us, a far goal (auto timing) <= 10 ms, a rejection <= 50 ms.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 from bcr_hop_planner.planning.config import (
     ComState, HopGoal, HopParams, StartState, standing_start,
 )
+from bcr_hop_planner.exceptions import InfeasibleGoal
 from bcr_hop_planner.planning.planner import plan_hop
 
 
@@ -46,6 +47,10 @@ def main() -> None:
                                  np.array([0.05, -0.03, 0.02])), base.left_foot,
                         base.right_foot)
     qp_goal = HopGoal(np.array([0.075, 0.04]))  # the exact correction leaves the feet
+    far_goal = HopGoal(np.array([0.15, 0.0]))  # auto timing: free ZMP targets, given timing
+    farther_goal = HopGoal(np.array([0.25, 0.0]))  # auto timing: a longer timing (bisection)
+    backward = StartState(ComState(base.com.position_in_world, np.array([-0.2, 0.0, 0.0])),
+                          base.left_foot, base.right_foot)
     variants = [
         ('default (constrained, correction)', lambda: plan_hop(start, goal)),
         ('closed form, correction', lambda: plan_hop(start, goal,
@@ -59,6 +64,10 @@ def main() -> None:
         ('moving start (default)', lambda: plan_hop(moving, goal)),
         ('paper mode', lambda: plan_hop(start, goal, HopParams(vertical_mode='paper',
                                                                zmp_mode='closed_form'))),
+        ('far goal 15 cm (auto timing)', lambda: plan_hop(start, far_goal)),
+        ('far goal 25 cm (auto, longer T)', lambda: plan_hop(start, farther_goal)),
+        ('0.2 m/s backward, 5 cm ahead (auto)',
+         lambda: plan_hop(backward, HopGoal(np.array([0.05, 0.0])))),
     ]
     print(f'plan_hop, {args.n} plans per variant (variants interleaved, so that machine load '
           f'hits all alike), times in ms')
@@ -81,6 +90,18 @@ def main() -> None:
         median = float(np.median(row))
         print(f'{name:38s} {median:8.3f} {float(np.percentile(row, 99)):8.3f} '
               f'{median / reference:7.2f}')
+    rejected = HopGoal(np.array([0.27, 0.0]))  # beyond the reach from 0.2 m/s backward
+
+    def reject():
+        try:
+            plan_hop(backward, rejected)
+        except InfeasibleGoal:
+            return
+        raise AssertionError('the goal was expected to be out of reach')
+    times = _time_calls(reject, max(20, args.n // 20))
+    print(f'\nrejection of a goal out of reach, with the nearest reachable landing point '
+          f'(0.27 m ahead from 0.2 m/s backward), {times.size} runs: median '
+          f'{float(np.median(times)):.1f} ms, max {float(np.max(times)):.1f} ms')
     plan = plan_hop(start, goal)
     t_grid = np.random.default_rng(0).uniform(0.0, 0.55, 20000)
     index = iter(range(10 ** 9))

@@ -45,11 +45,18 @@
       landing_correction: true  # [-] Iterate the plan so that the re-integrated COM ends on the goal
       rkg_steps_per_phase: 100  # [-] Runge-Kutta-Gill steps in each support phase (eq. 4 re-integration)
       fz_window: 0.25  # [-] Fraction of each support phase, next to lift-off/landing, over which the default profile's bound on z'' + g ramps linearly from 0 to fz_margin, in (0, 1)
-      max_hop_distance: 0.15  # [m] Largest horizontal distance between the take-off and landing feet midpoints, > 0
+      max_hop_distance: 0.28  # [m] Largest horizontal distance between the take-off and landing feet midpoints, > 0
       max_yaw_change: 0.8  # [rad] Largest change of foot yaw in one hop, > 0
       max_ground_change: 0.05  # [m] Largest height difference between take-off and landing ground, >= 0
       end_tolerance: 0.002  # [m] Constrained mode with landing correction: largest accepted distance of the executed COM end position from the goal, > 0; beyond it the goal is out of reach of a ZMP that stays inside the feet (InfeasibleGoal)
       end_velocity_tolerance: 0.05  # [m/s] The same for the end velocity, > 0
+      timing: 'auto'  # [-] 'auto' (a goal the given T1, T2, T cannot reach gets the fastest timing within the bounds below, and ZMP targets anywhere in the feet) or 'fixed' (the given timing only, the paper's method) (auto | fixed)
+      max_takeoff_duration: 0.4  # [s] Auto timing: longest take-off support T1, > 0
+      max_landing_duration: 0.4  # [s] Auto timing: longest landing support T - T2, > 0
+      max_flight_apex: 0.045  # [m] Auto timing: highest rise of the COM above its lift-off height in flight, > 0; it bounds the flight time T2 - T1
+      min_com_height: 0.2  # [m] Auto timing: squat depth, the lowest COM height above the ground in a support phase, > 0
+      max_com_height: 0.288  # [m] Auto timing: leg extension, the highest COM height above the ground in a support phase, > min_com_height
+      max_com_offset: 0.089  # [m] Auto timing: largest horizontal distance of the COM from the feet midpoint at lift-off and at landing (the legs' reach), > 0
     feet:
       length: 0.1  # [m] Sole length along the foot's x axis, > 0
       width: 0.055  # [m] Sole width along the foot's y axis, > 0

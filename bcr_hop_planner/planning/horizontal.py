@@ -33,6 +33,7 @@ depends only on its inputs).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
 import threading
 
@@ -276,13 +277,12 @@ class _ConstrainedQp:
 
     def solve(self, p_diag: np.ndarray, q_lin: np.ndarray, a_dense: np.ndarray,
               lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
-        import osqp
 
         a = self._a_pattern.copy()
         a.data = a_dense[self._a_rows, self._a_cols]
         p = self._p_pattern.copy()
         p.data = p_diag.copy()
-        solver = osqp.OSQP()
+        solver = new_osqp()
         solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False, eps_abs=1e-9,
                      eps_rel=1e-9, polishing=False, max_iter=20000, warm_starting=False)
         result = solver.solve(raise_error=False)
@@ -297,6 +297,21 @@ class _ConstrainedQp:
 
 # the cached sparsity patterns, one set per thread
 _QP_CACHE = threading.local()
+
+
+@functools.lru_cache(maxsize=1)
+def _osqp_algebra() -> str:
+    """OSQP's default algebra, looked up once (OSQP tries to import every backend per solver)."""
+    import osqp
+
+    return osqp.default_algebra()
+
+
+def new_osqp():
+    """A fresh ``osqp.OSQP()`` on its default algebra (0.7 ms less than ``OSQP()`` each)."""
+    import osqp
+
+    return osqp.OSQP(algebra=_osqp_algebra())
 
 
 def _pad(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -405,14 +420,13 @@ class _CorrectionQp:
 
     def solve(self, p_dense: np.ndarray, q_lin: np.ndarray, a_dense: np.ndarray,
               upper: np.ndarray) -> np.ndarray | None:
-        import osqp
 
         lower = np.full(upper.shape, -np.inf)
         a = self._a_pattern.copy()
         a.data = a_dense[self._a_rows, self._a_cols]
         p = self._p_pattern.copy()
         p.data = p_dense[self._p_rows, self._p_cols]
-        solver = osqp.OSQP()
+        solver = new_osqp()
         solver.setup(P=p, q=q_lin, A=a, l=lower, u=upper, verbose=False, eps_abs=1e-10,
                      eps_rel=1e-10, polishing=False, max_iter=50000, warm_starting=False)
         result = solver.solve(raise_error=False)

@@ -412,7 +412,7 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
         d = dxi.copy()
         d[2:] += shift
         closed = k_mat @ d + l_chi
-        if params.zmp_mode == 'closed_form':
+        if params.zmp_mode == 'closed_form' or free_targets:  # free: the correction's QP
             return closed, False
         xi_x, xi_y, used = relax_constrained(
             system, chi[:, 0], chi[:, 1], d[:, 0], d[:, 1], params.q, poly_take, poly_land,
@@ -457,19 +457,20 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
         d[2:] += shift
         xi_exec = k_mat @ d + l_chi
         iterations = 1
-        if params.zmp_mode == 'constrained' and not _zmp_inside(xi_exec, halfplanes):
+        if params.zmp_mode == 'constrained' and not _zmp_inside(xi_exec, halfplanes) \
+                and not free_targets:
             # the exact correction leaves the polygon: position-first QP on the ZMP parameters
             zmp_params = correct_constrained(jac_end, end_base, target, xi[:2], halfplanes)
             xi_exec = np.vstack([zmp_params, xi_exec[2:]])
             used_qp = True
             iterations = 2
         ends = end_state(xi_exec)
-        if free_targets and params.zmp_mode == 'constrained' and not (
-                np.hypot(*(ends[0] - desired)) <= params.end_tolerance
-                and np.hypot(*(ends[1] - desired_v)) <= params.end_velocity_tolerance):
-            # auto timing: the ZMP targets xZ1, xZ2 move inside the feet too (planning/targets)
+        if free_targets and params.zmp_mode == 'constrained' and not _zmp_inside(
+                xi_exec, halfplanes):
+            # auto timing: the ZMP targets xZ1, xZ2 move inside the feet too (planning/targets),
+            # started from the (feasible) support centres
             base, jac = free_target_maps(pe1, pe3, flight, x0[:2], v0[:2])
-            u = correct_free_targets(base, jac, target, np.vstack([xi_exec[:2], zmp1, zmp2]),
+            u = correct_free_targets(base, jac, target, np.vstack([zmp1, zmp2, zmp1, zmp2]),
                                      (a1, b1), (a3, b3), e2)
             xi_exec = np.vstack([u[:2], xi_exec[2:]])
             zmp1, zmp2 = u[2], u[3]

@@ -13,10 +13,11 @@ with ``timing='fixed'``; a goal that plan reaches gets that plan, bit for bit. O
 targets (:mod:`bcr_hop_planner.planning.targets`) and must keep the COM between
 ``min_com_height`` and ``max_com_height`` in support, and within ``max_com_offset`` of the feet
 midpoint at lift-off and at landing. The search plans ``lam = 0`` (the given timing with free
-targets), then ``lam = 1``, then bisects ``BISECTION_STEPS`` times: the result is the shortest
-feasible T of the family to within ``1 / 2**BISECTION_STEPS`` of its span (every plan is a
+targets), then bisects ``BISECTION_STEPS`` times on (0, 1] (and plans ``lam = 1`` if no
+midpoint was feasible): the result is the shortest feasible T of the family to within
+``1 / 2**BISECTION_STEPS`` of its span, about 0.12 s for the defaults (every candidate is a
 full plan, so each keeps the planner's guarantees: ZMP inside the feet, no pulling, landing
-within ``end_tolerance``). Eight plans at most, about 1 ms each.
+within ``end_tolerance``). Five plans at most, 1-2 ms each.
 
 A goal that no candidate reaches is rejected with the nearest reachable landing point on the
 ray from the take-off midpoint to the goal (:func:`nearest_reachable`, a bisection with the
@@ -35,8 +36,8 @@ from bcr_hop_planner.exceptions import InfeasibleGoal
 from bcr_hop_planner.planning.config import HopGoal, HopParams, StartState
 from bcr_hop_planner.planning.vertical import poly_on_grid
 
-BISECTION_STEPS = 4
-RAY_STEPS = 8  # bisection steps of the nearest reachable point (~0.6 mm on a 0.15 m ray)
+BISECTION_STEPS = 3
+RAY_STEPS = 7  # bisection steps of the nearest reachable point (~2 mm on a 0.28 m ray)
 # conditions a longer timing or free ZMP targets may cure; any other rejection stands
 RETRY_CONDITIONS = frozenset({'end_tolerance', 'end_velocity_tolerance', 'diverged',
                               'zmp_margin', 'fz_margin', 'com_height'})
@@ -131,13 +132,11 @@ def plan_auto(goal: HopGoal, params: HopParams, plan_fn: PlanFn, first: Infeasib
     """
     if first.condition not in RETRY_CONDITIONS:
         raise first
-    lo = _candidate(plan_fn, goal, params, 0.0)
-    if not isinstance(lo, InfeasibleGoal):
-        return lo
-    best = _candidate(plan_fn, goal, params, 1.0)
-    if isinstance(best, InfeasibleGoal):
-        raise best
+    best = _candidate(plan_fn, goal, params, 0.0)
+    if not isinstance(best, InfeasibleGoal):
+        return best
     low, high = 0.0, 1.0
+    best = None
     for _ in range(BISECTION_STEPS):
         mid = 0.5 * (low + high)
         plan = _candidate(plan_fn, goal, params, mid)
@@ -145,6 +144,10 @@ def plan_auto(goal: HopGoal, params: HopParams, plan_fn: PlanFn, first: Infeasib
             low = mid
         else:
             best, high = plan, mid
+    if best is None:
+        best = _candidate(plan_fn, goal, params, 1.0)
+        if isinstance(best, InfeasibleGoal):
+            raise best
     return best
 
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from bcr_hop_planner.planning.config import HopParams
 from bcr_hop_planner.exceptions import InfeasibleGoal
-from bcr_hop_planner.planning.horizontal import polish_qp
+from bcr_hop_planner.planning.horizontal import new_osqp, polish_qp
 
 _N_CHECK = 200  # grid intervals per support phase for the bound (and the QP's samples)
 _N_VERIFY = 1000  # grid intervals per support phase for the final verification
@@ -345,7 +345,6 @@ def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: 
 def _bump_qp(phi: np.ndarray, rhs: np.ndarray, p_mat: np.ndarray,
              q_vec: np.ndarray) -> np.ndarray | None:
     """Minimise 1/2 d^T P d + q^T d subject to phi d >= rhs (OSQP), or None if infeasible."""
-    import osqp
     from scipy import sparse
 
     col = np.linalg.norm(phi, axis=0)
@@ -355,7 +354,7 @@ def _bump_qp(phi: np.ndarray, rhs: np.ndarray, p_mat: np.ndarray,
     q_n = (q_vec / col) / np.max(np.abs(p_mat / scale))
     phi_n = phi / col
     for rho in (0.1, 1.0, 0.01):
-        solver = osqp.OSQP()
+        solver = new_osqp()
         solver.setup(P=sparse.triu(sparse.csc_matrix(p_n), format='csc'), q=q_n,
                      A=sparse.csc_matrix(phi_n), l=rhs, u=np.full(rhs.shape, np.inf),
                      verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=False,
