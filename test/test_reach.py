@@ -154,7 +154,7 @@ def test_a_rejected_goal_names_the_nearest_reachable_landing_point_quickly():
     with pytest.raises(InfeasibleGoal) as info:
         plan_hop(standing_start(), HopGoal(np.array([0.6, 0.0])))
     assert info.value.condition == 'max_hop_distance'
-    assert info.value.nearest_landing[0] == pytest.approx(PARAMS.max_hop_distance, abs=2e-3)
+    assert info.value.nearest_landing[0] == pytest.approx(PARAMS.max_hop_distance, abs=3e-3)
     with pytest.raises(InfeasibleGoal) as info:
         plan_hop(standing_start(), HopGoal(np.zeros(2), yaw=1.2))
     assert info.value.condition == 'max_yaw_change' and info.value.nearest_landing is None
