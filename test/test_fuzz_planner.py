@@ -8,6 +8,8 @@ invalid value, division by zero) or an OSQP warning fails it. Runtime is bounded
 
 from __future__ import annotations
 
+import dataclasses
+
 from collections import Counter
 import math
 from typing import Optional
@@ -121,7 +123,11 @@ def check_plan(plan: HopPlan, start: StartState, goal: HopGoal, params: HopParam
     ZMP, so neither on the COM): the COM stays within ``MAX_COM_AWAY_M`` of the feet in the
     support phases.
     """
-    p = params
+    if plan.params != params:  # auto timing: a longer T1, T2, T, all else as given
+        assert params.timing == 'auto' and plan.params.T > params.T
+        assert plan.params == dataclasses.replace(params, T1=plan.params.T1,
+                                                  T2=plan.params.T2, T=plan.params.T)
+    p = params = plan.params
     far_check = p.zmp_mode == 'constrained' if far_check is None else far_check
     g = p.gravity
     assert plan.duration == p.T
