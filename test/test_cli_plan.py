@@ -48,10 +48,13 @@ def test_figure_is_written(tmp_path, capsys):
 def test_goal_overrides_and_an_unreachable_goal(capsys):
     report = plan_example_report(goal_x=-0.03, goal_y=0.02, goal_yaw=0.2)
     assert report['default']['xT'] == pytest.approx(-0.03, abs=0.02)
-    assert main(['plan', '--goal-x', '0.12', '--json']) == 1
+    capsys.readouterr()
+    assert main(['plan', '--goal-x', '0.12', '--json']) == 0  # auto timing reaches it
+    assert 'error' not in json.loads(capsys.readouterr().out)['default']
+    assert main(['plan', '--goal-x', '0.5', '--json']) == 1
     report = json.loads(capsys.readouterr().out)
     assert 'error' in report['default']
-    assert report['default']['condition'] in ('end_tolerance', 'end_velocity_tolerance')
+    assert report['default']['condition'] == 'max_hop_distance'
 
 
 WHOLEBODY_KEYS = ('zmp_error_max', 'zmp_outside_support_s', 'flight_angular_momentum_max',

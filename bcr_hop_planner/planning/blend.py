@@ -1,4 +1,4 @@
-"""Continuity of the COM reference at a hop start planned from an estimate.
+r"""Continuity of the COM reference at a hop start planned from an estimate.
 
 BCR plans each hop from the measured COM state (``StartState.com``), which is not where the
 published reference of the previous hop ended: a step in the published COM there is a step in
@@ -7,14 +7,15 @@ of Fz = -2.7 m g and 20 ms of ZMP outside the soles). The plan stays BCR from th
 its samples carry the offset to the old reference, faded out over ``duration_s``:
 
 .. math::
-    e(t) = (\\Delta p + \\Delta v\\, t)\\, \\sigma(t / \\tau),
-    \\quad \\sigma(s) = 1 - (10 s^3 - 15 s^4 + 6 s^5)
+    e(t) = (\Delta p + \Delta v\, t)\, \sigma(t / \tau),
+    \quad \sigma(s) = 1 - (10 s^3 - 15 s^4 + 6 s^5)
 
 so that the published position and velocity at t = 0 are the old reference's and from ``tau``
 on the plan's; the acceleration stays bounded (it may step, as the ZMP may: the plan's relaxed
 initial ZMP). Blending the acceleration too was measured worse: on the demo, a hop started
 from rest then has its ZMP start under the COM and overshoot, 28 ms outside the soles.
-The ZMP of a sample is recomputed from the blended COM with the plan's relation ``a_xy = w^2 (c_xy - zmp_xy)``, ``w^2 = (a_z + g) / (c_z - ground)``.
+The ZMP of a sample is recomputed from the blended COM with the plan's relation
+``a_xy = w^2 (c_xy - zmp_xy)``, ``w^2 = (a_z + g) / (c_z - ground)``.
 """
 
 from __future__ import annotations
@@ -110,7 +111,8 @@ def fit_reference_blend(reference: ComState, position: np.ndarray, velocity: np.
 
     Args:
         reference: Where the published reference is at the hop start.
-        position: The plan's COM at t = 0 [m]; velocity: its velocity [m/s].
+        position: The plan's COM at t = 0 [m].
+        velocity: The plan's COM velocity at t = 0 [m/s].
         params: The hop's parameters (``reference_blend``, ``T1``).
         polygon: The take-off support polygon (CCW, (N, 2)) [m].
         zmp_of: ``zmp_of(blend, t)``: the blended sample's ZMP at ``t`` [m].

@@ -52,6 +52,9 @@ from bcr_hop_planner.planning.horizontal import correct_constrained, relax_const
 from bcr_hop_planner.planning.report import PlanReport
 from bcr_hop_planner.planning.rkg import gill_prefix_maps
 from bcr_hop_planner.planning.sample import PlanSample, sole_transform
+from bcr_hop_planner.planning.sample import standing_sample  # noqa: F401 (planner API)
+from bcr_hop_planner.planning.targets import correct_free_targets, free_target_maps
+from bcr_hop_planner.planning.timing import plan_timed
 from bcr_hop_planner.planning.vertical import plan_vertical, poly_on_grid, VerticalProfile
 
 _EMPTY_POLYGON = np.zeros((0, 2))
@@ -321,8 +324,12 @@ def _w2_half(coeffs: tuple, h: float, n: int, ground: float, g: float) -> np.nda
 
 def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
              feet: FootGeometry = FootGeometry(), *, force_qp: bool = False,
-             reference: Optional[ComState] = None) -> HopPlan:
+             explain: bool = True, reference: Optional[ComState] = None) -> HopPlan:
     """Plan one hop from ``start`` to ``goal``.
+
+    With ``params.timing == 'auto'`` (constrained mode with landing correction) a goal that
+    the given T1, T2, T cannot reach gets the fastest timing within the robot's bounds
+    (:mod:`bcr_hop_planner.planning.timing`); the returned plan's ``params`` carry it.
 
     Args:
         start: Measured start state (COM may move; current sole placements).
@@ -330,6 +337,8 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
         params: Hop parameters.
         feet: Foot geometry.
         force_qp: Constrained mode only: always solve the QP with OSQP (benchmarks, tests).
+        explain: Auto timing: a rejection names the nearest reachable landing point (a
+            bisection along the ray to the goal, ~10-30 ms); False skips it.
         reference: Where the published COM reference is at the hop start (the previous
             hop's end state) when ``start.com`` is an estimate that differs from it; the
             samples then start on it and join the plan within ``params.reference_blend``
@@ -349,19 +358,38 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
             raise ConfigError(f'{name} must be a {kind.__name__}, got {type(value).__name__}')
     if reference is not None and not isinstance(reference, ComState):
         raise ConfigError(f'reference must be a ComState or None, got {type(reference).__name__}')
-    _check_reach(start, goal, params)
+    if not (params.timing == 'auto' and params.zmp_mode == 'constrained'
+            and params.landing_correction):
+        _check_reach(start, goal, params)
+        plan = _plan_checked(start, goal, params, feet, force_qp)
+    else:
+        def plan_fn(goal_: HopGoal, params_: HopParams, free_targets: bool) -> HopPlan:
+            _check_reach(start, goal_, params_)
+            return _plan_checked(start, goal_, params_, feet, force_qp, free_targets)
+        plan = plan_timed(start, goal, params, plan_fn, explain)
+    if reference is not None:
+        _attach_blend(plan, reference)
+    return plan
+
+
+def _attach_blend(plan: HopPlan, reference: ComState) -> None:
+    """Give ``plan`` its samples' offset to ``reference`` (:mod:`planning.blend`)."""
+    plan.reference = reference
+    params = plan.params  # the plan's own timing (auto timing may have chosen it)
+    with np.errstate(over='raise', divide='raise', invalid='raise', under='ignore'):
+        pos, vel, _ = plan._com(0.0)
+        plan.reference_blend = fit_reference_blend(
+            reference, np.array(pos), np.array(vel), params, plan._polygon_takeoff,
+            lambda blend, t: blended_sample(plan.sample(t), blend, plan.vertical.ground_takeoff,
+                                            params.gravity).zmp_in_world)
+
+
+def _plan_checked(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
+                  force_qp: bool, free_targets: bool = False) -> HopPlan:
+    """:func:`_plan_hop` with arithmetic failures turned into InfeasibleGoal."""
     try:
         with np.errstate(over='raise', divide='raise', invalid='raise', under='ignore'):
-            plan = _plan_hop(start, goal, params, feet, force_qp)
-            if reference is not None:
-                plan.reference = reference
-                pos, vel, _ = plan._com(0.0)
-                plan.reference_blend = fit_reference_blend(
-                    reference, np.array(pos), np.array(vel), params, plan._polygon_takeoff,
-                    lambda blend, t: blended_sample(plan.sample(t), blend,
-                                                    plan.vertical.ground_takeoff,
-                                                    params.gravity).zmp_in_world)
-            return plan
+            return _plan_hop(start, goal, params, feet, force_qp, free_targets)
     except (ArithmeticError, np.linalg.LinAlgError) as exn:
         raise InfeasibleGoal(
             f'numerical failure while planning ({type(exn).__name__}: {exn}); the hop '
@@ -370,7 +398,7 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
 
 
 def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
-              force_qp: bool) -> HopPlan:
+              force_qp: bool, free_targets: bool = False) -> HopPlan:
     """The body of :func:`plan_hop` (inputs already checked)."""
     g = params.gravity
     com = start.com
@@ -419,7 +447,7 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
         d = dxi.copy()
         d[2:] += shift
         closed = k_mat @ d + l_chi
-        if params.zmp_mode == 'closed_form':
+        if params.zmp_mode == 'closed_form' or free_targets:  # free: the correction's QP
             return closed, False
         xi_x, xi_y, used = relax_constrained(
             system, chi[:, 0], chi[:, 1], d[:, 0], d[:, 1], params.q, poly_take, poly_land,
@@ -464,13 +492,25 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
         d[2:] += shift
         xi_exec = k_mat @ d + l_chi
         iterations = 1
-        if params.zmp_mode == 'constrained' and not _zmp_inside(xi_exec, halfplanes):
+        if params.zmp_mode == 'constrained' and not _zmp_inside(xi_exec, halfplanes) \
+                and not free_targets:
             # the exact correction leaves the polygon: position-first QP on the ZMP parameters
             zmp_params = correct_constrained(jac_end, end_base, target, xi[:2], halfplanes)
             xi_exec = np.vstack([zmp_params, xi_exec[2:]])
             used_qp = True
             iterations = 2
         ends = end_state(xi_exec)
+        if free_targets and params.zmp_mode == 'constrained' and not _zmp_inside(
+                xi_exec, halfplanes):
+            # auto timing: the ZMP targets xZ1, xZ2 move inside the feet too (planning/targets),
+            # started from the (feasible) support centres
+            base, jac = free_target_maps(pe1, pe3, flight, x0[:2], v0[:2])
+            u = correct_free_targets(base, jac, target, np.vstack([zmp1, zmp2, zmp1, zmp2]),
+                                     (a1, b1), (a3, b3), e2)
+            xi_exec = np.vstack([u[:2], xi_exec[2:]])
+            zmp1, zmp2 = u[2], u[3]
+            used_qp = True
+            iterations = 3
 
     # executed trajectory on the grids
     y0 = np.array([x0[:2], v0[:2], zmp1, xi_exec[0]])
@@ -521,7 +561,9 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
                 f'goal out of reach: with the ZMP {params.zmp_margin} m inside the feet the COM '
                 f'ends {miss:.4f} m from the goal (end_tolerance={params.end_tolerance} m) '
                 f'with a velocity error of {miss_v:.3f} m/s (end_velocity_tolerance='
-                f'{params.end_velocity_tolerance} m/s); hop less far, or lengthen T - T2',
+                f'{params.end_velocity_tolerance} m/s); hop less far'
+                + (", or lengthen T - T2 (or let the planner choose: timing='auto')"
+                   if params.timing == 'fixed' else ''),
                 condition='end_tolerance' if miss > params.end_tolerance
                 else 'end_velocity_tolerance',
                 amount=miss - params.end_tolerance if miss > params.end_tolerance
@@ -555,32 +597,3 @@ def plan_sequence(start: StartState, goals: Sequence[HopGoal],
         plans.append(plan)
         state = plan.end_start_state
     return plans
-
-
-def standing_sample(start: StartState, t: float = 0.0,
-                    feet: FootGeometry = FootGeometry()) -> PlanSample:
-    """Return an idle hold sample: COM held at its start position at rest, ZMP under it.
-
-    Args:
-        start: The state to hold (its COM velocity is ignored: the hold is at rest).
-        t: Time stamp of the sample [s], finite and >= 0.
-        feet: Foot geometry (for the support polygon).
-
-    Raises:
-        ConfigError: t is negative or not finite.
-    """
-    try:
-        t = float(t)
-    except (TypeError, ValueError) as exn:
-        raise ConfigError(f'sample time must be a number, got t={t!r}') from exn
-    if not t >= 0.0 or t == math.inf:
-        raise ConfigError(f'sample time must be finite and >= 0 s, got t={t}')
-    pos = start.com.position_in_world
-    left, right = start.left_foot, start.right_foot
-    return PlanSample(
-        t, 'settled', pos, np.zeros(3), np.zeros(3),
-        np.array([pos[0], pos[1], start.ground_height]),
-        sole_transform(left.position_in_world, left.yaw),
-        sole_transform(right.position_in_world, right.yaw), True, True,
-        _mean_yaw(left.yaw, right.yaw), 1.0, 0.0, support_polygon(left, right, feet))
-

@@ -12,6 +12,10 @@ from typing import Optional
 
 import numpy as np
 
+from bcr_hop_planner.exceptions import ConfigError
+from bcr_hop_planner.planning.config import FootGeometry, StartState
+from bcr_hop_planner.planning.feet import support_polygon, wrap_angle
+
 PHASES = ('takeoff_support', 'flight', 'landing_support', 'settled')
 
 
@@ -72,3 +76,33 @@ class PlanSample:
                 value = np.array(value, dtype=float)
                 value.setflags(write=False)
                 object.__setattr__(self, name, value)
+
+
+def standing_sample(start: StartState, t: float = 0.0,
+                    feet: FootGeometry = FootGeometry()) -> PlanSample:
+    """Return an idle hold sample: COM held at its start position at rest, ZMP under it.
+
+    Args:
+        start: The state to hold (its COM velocity is ignored: the hold is at rest).
+        t: Time stamp of the sample [s], finite and >= 0.
+        feet: Foot geometry (for the support polygon).
+
+    Raises:
+        ConfigError: t is negative or not finite.
+    """
+    try:
+        t = float(t)
+    except (TypeError, ValueError) as exn:
+        raise ConfigError(f'sample time must be a number, got t={t!r}') from exn
+    if not t >= 0.0 or t == math.inf:
+        raise ConfigError(f'sample time must be finite and >= 0 s, got t={t}')
+    pos = start.com.position_in_world
+    left, right = start.left_foot, start.right_foot
+    return PlanSample(
+        t, 'settled', pos, np.zeros(3), np.zeros(3),
+        np.array([pos[0], pos[1], start.ground_height]),
+        sole_transform(left.position_in_world, left.yaw),
+        sole_transform(right.position_in_world, right.yaw), True, True,
+        left.yaw + 0.5 * wrap_angle(right.yaw - left.yaw), 1.0, 0.0,
+        support_polygon(left, right, feet))
+
