@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 import os
 from pathlib import Path
 import re
@@ -87,11 +88,11 @@ def test_the_demo_records_every_topic_and_writes_table_and_plots(demo):
     with AnyReader([result.bag]) as reader:
         assert reader.message_count == len(bag.messages)
     table = (result.out_dir / 'table.txt').read_text()
-    rows = [line for line in table.splitlines() if re.match(r'\s+\d+ ', line)]
+    rows = [line for line in table.splitlines() if re.match(r'\s+\d+ [a-z]', line)]
     assert len(rows) == result.hops_completed, table
     assert 'IK p50/p99 [ms]' in table and 'min ZMP margin' in table
     assert table.splitlines()[0] in text
-    assert len(result.plots) == 6
+    assert len(result.plots) == 7 and result.plots[-1].name == 'demo_check.png'
     for path in result.plots:
         assert path.parent == result.out_dir and path.name.startswith('demo_')
         assert path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 10_000
@@ -105,6 +106,37 @@ def test_the_demo_records_every_topic_and_writes_table_and_plots(demo):
         assert (m.goal.x, m.goal.y, m.goal.yaw) == pytest.approx(target, abs=1e-12), table
         assert 0.0 < row.ik_ms_p50 <= row.ik_ms_p99, table
         assert row.timed_ticks > 100 and 0 <= row.ticks_late <= row.timed_ticks
+
+
+def test_the_demo_table_has_the_whole_body_check_of_its_bag(demo):
+    result, text = demo
+    table = (result.out_dir / 'table.txt').read_text()
+    assert 'whole-body check of the published motion (bcr-hop check):' in table
+    assert 'ZMP out [ms]' in table and 'tau/effort' in table
+    report = json.loads((result.out_dir / 'check.json').read_text())
+    assert report == result.check.to_dict()
+    assert len(report['hops']) == result.hops_completed == 2
+    check_rows = [line for line in table.splitlines()
+                  if re.match(r'\s+(\d+|all) +\d+ +\d+ +\d', line)]
+    assert len(check_rows) == 3, table  # two hops and the overall row
+    assert ('check: PASS' in table) == report['passed']
+
+
+def test_the_demo_bag_meets_the_support_and_tracking_thresholds(demo):
+    """Issue 12's thresholds that the published demo motion meets (bcr-hop check)."""
+    overall = demo[0].check.overall
+    assert overall.zmp_outside_time_s == 0.0      # inverse-dynamics ZMP inside the soles
+    assert overall.pulling_time_s == 0.0          # no pulling, also at the hop boundary
+    assert overall.velocity_limit_ticks == 0      # no joint over its URDF velocity limit
+    assert overall.com_error_max_m <= 1e-3        # published COM within 1 mm of the plan
+
+
+@pytest.mark.xfail(strict=True, reason='not met yet: single hops in flight need joint '
+                   'accelerations of 1,800-5,000 rad/s^2 and shoulder torques 1.2-2.4x the '
+                   'URDF efforts (docs/check.md)')
+def test_the_demo_bag_meets_the_acceleration_and_torque_thresholds(demo):
+    failures = demo[0].check.failures
+    assert not failures, failures
 
 
 def test_the_node_is_stopped_after_the_demo_cleanly(demo):

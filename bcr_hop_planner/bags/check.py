@@ -495,13 +495,21 @@ def _jsonable(metrics: CheckMetrics) -> dict[str, Any]:
 
 
 def check_motion(robot: RobotModel, motion: RecordedMotion,
-                 thresholds: CheckThresholds = CheckThresholds()) -> CheckReport:
+                 thresholds: CheckThresholds = CheckThresholds(),
+                 ticks: Optional[TickQuantities] = None) -> CheckReport:
     """Judge a published motion against the thresholds (per hop and overall).
+
+    Args:
+        robot: The robot that published it.
+        motion: The published motion.
+        thresholds: The limits.
+        ticks: ``tick_quantities(robot, motion, thresholds)`` if already computed.
 
     Raises:
         BagError: The motion does not fit the robot.
     """
-    ticks = tick_quantities(robot, motion, thresholds)
+    if ticks is None:
+        ticks = tick_quantities(robot, motion, thresholds)
     overall = range_metrics(robot, motion, ticks, 0, len(ticks.t), thresholds)
     hops = tuple(range_metrics(robot, motion, ticks, start, end, thresholds)
                  for start, end in motion.hops)

@@ -232,3 +232,57 @@ def write_plots(series: Series, out_dir: Path | str, prefix: str = 'demo_') -> l
         plot_top_view(series, out_dir / f'{prefix}top_view.png'),
         plot_overview(series, out_dir / f'{prefix}overview.png'),
     ]
+
+
+def plot_check(ticks, motion, robot, thresholds, path: Path) -> Path:
+    """The whole-body check of a published motion against time (see :mod:`bags.check`).
+
+    Four panels: the inverse-dynamics ZMP's signed margin inside the soles' polygon; the
+    required vertical force over m g (support) and the residual |F| / m g (flight); the
+    largest |joint acceleration|; the largest |torque| / URDF effort. Each with its threshold.
+
+    Args:
+        ticks: :class:`bcr_hop_planner.bags.check.TickQuantities` of the motion.
+        motion: The :class:`bcr_hop_planner.bags.check.RecordedMotion`.
+        robot: The robot (mass, effort limits).
+        thresholds: The :class:`bcr_hop_planner.bags.check.CheckThresholds` drawn.
+        path: PNG to write.
+    """
+    figure, axes = _figure(4, height=2.4)
+    t = ticks.t
+    inside = ticks.evaluated & ticks.support & ~ticks.exempt
+    margin = np.where(inside & np.isfinite(ticks.zmp_margin), ticks.zmp_margin * 1e3, np.nan)
+    weight = robot.mass * motion.gravity
+    axis = axes[0, 0]
+    axis.plot(t, margin, lw=1.0, label='ZMP margin in the soles (support)')
+    axis.axhline(-thresholds.zmp_polygon_tolerance_m * 1e3, color='r', lw=0.8,
+                 label='tolerance')
+    axis.set_ylabel('[mm]')
+    axis = axes[1, 0]
+    fz = np.where(ticks.support, ticks.force_in_world[:, 2] / weight, np.nan)
+    residual = np.where(~ticks.support, np.linalg.norm(ticks.force_in_world, axis=1) / weight,
+                        np.nan)
+    axis.plot(t, fz, lw=1.0, label='Fz / m g (support)')
+    axis.plot(t, residual, lw=1.0, label='|F| / m g (flight)')
+    axis.axhline(0.0, color='k', lw=0.6)
+    axis.axhline(thresholds.flight_force_ratio_max, color='r', lw=0.8, label='flight limit')
+    axis.set_ylabel('[-]')
+    axis = axes[2, 0]
+    axis.semilogy(t, np.maximum(np.abs(ticks.joint_acceleration).max(axis=1), 1e-3), lw=1.0,
+                  label='max |joint acceleration|')
+    axis.axhline(thresholds.joint_acceleration_p99_max, color='orange', lw=0.8,
+                 label='p99 limit')
+    axis.axhline(thresholds.joint_acceleration_max, color='r', lw=0.8, label='max limit')
+    axis.set_ylabel('[rad/s^2]')
+    axis = axes[3, 0]
+    ratio = np.abs(ticks.joint_torque) / np.asarray(robot.joint_effort_limit)
+    axis.plot(t[1:-1], ratio[1:-1].max(axis=1), lw=1.0, label='max |torque| / effort')
+    axis.axhline(thresholds.effort_ratio_max, color='r', lw=0.8, label='limit')
+    axis.set_ylabel('[-]')
+    axis.set_xlabel('time [s]')
+    for row in range(4):
+        axes[row, 0].grid(True, alpha=0.3)
+        axes[row, 0].legend(loc='best', fontsize=7)
+    axes[0, 0].set_title('Whole-body check of the published motion (bcr-hop check)')
+    figure.savefig(path)
+    return path

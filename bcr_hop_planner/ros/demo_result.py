@@ -32,6 +32,8 @@ class DemoResult:
         node_pid: Process id the node had (it has been stopped).
         node_exit_code: Exit code of the node.
         rows: The table's rows (:class:`bcr_hop_planner.bags.analysis.HopRow`).
+        check: The whole-body check of the bag
+            (:class:`bcr_hop_planner.bags.check.CheckReport`; also ``check.json``).
     """
 
     out_dir: Path
@@ -48,6 +50,7 @@ class DemoResult:
     node_pid: int
     node_exit_code: int
     rows: tuple = ()
+    check: Any = None
 
 
 
@@ -75,6 +78,7 @@ def analyse_demo(out_dir: Path, bag_path: Path, clock_step_ticks: int, plots: bo
     import numpy as np
 
     from bcr_hop_planner.bags import analysis, figures
+    from bcr_hop_planner.bags.check_report import format_demo_check
     from bcr_hop_planner.robot.model import default_robot, load_robot
 
     bag = read_bag(bag_path)
@@ -102,18 +106,40 @@ def analyse_demo(out_dir: Path, bag_path: Path, clock_step_ticks: int, plots: bo
                f'step of {clock_step_ticks} ticks, clock->outputs p50 '
                f'{p50:.2f} ms, p99 {p99:.2f} ms); '
                f'{state["hops_done"]} hops completed, {state["rejected"]} goals rejected')
+    check = _check(bag, robot, out_dir, plots)
+    table += '\n\n' + format_demo_check(check.to_dict())
     written: list[Path] = []
     if plots:
         written = figures.write_plots(series, out_dir)
+        written.append(out_dir / 'demo_check.png')
     (out_dir / 'table.txt').write_text(table + '\n\n' + summary + '\n', 'utf8')
     stream.write('\n' + table + '\n\n' + summary + '\n')
     stream.write(f'\n[demo] everything is in {out_dir.resolve()}:\n'
                  f'  bag      {bag_path.resolve()}  (rosbag2, MCAP)\n'
                  f'  table    {(out_dir / "table.txt").resolve()}\n'
+                 f'  check    {(out_dir / "check.json").resolve()}  (bcr-hop check --json)\n'
                  f'  node log {(out_dir / "node.log").resolve()}\n')
     for path in written:
         stream.write(f'  plot     {path.resolve()}\n')
     stream.flush()
     return DemoResult(out_dir, bag_path, table, tuple(written), int(state['ticks']),
                       float(state['sim_s']), wall, p50, p99, int(state['hops_done']),
-                      int(state['rejected']), pid, code, tuple(rows))
+                      int(state['rejected']), pid, code, tuple(rows), check)
+
+
+def _check(bag: Any, robot: Any, out_dir: Path, plot: bool) -> Any:
+    """``bcr-hop check`` of the demo's bag: write check.json (and demo_check.png)."""
+    import json
+
+    from bcr_hop_planner.bags import figures
+    from bcr_hop_planner.bags.check import check_motion, CheckThresholds, motion_from_bag
+    from bcr_hop_planner.bags.check import tick_quantities
+
+    motion = motion_from_bag(bag, robot)
+    thresholds = CheckThresholds()
+    ticks = tick_quantities(robot, motion, thresholds)
+    report = check_motion(robot, motion, thresholds, ticks=ticks)
+    (out_dir / 'check.json').write_text(json.dumps(report.to_dict(), indent=1) + '\n', 'utf8')
+    if plot:
+        figures.plot_check(ticks, motion, robot, thresholds, out_dir / 'demo_check.png')
+    return report
