@@ -15,6 +15,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from bcr_hop_planner.bags.bag import (
+    VIEWER_TOPICS,
     Bag,
     BAG_VERSION,
     BagMessage,
@@ -124,7 +125,8 @@ def _check_standard_readers(path: Path, expected_counts: dict[str, int]) -> None
             counts[connection.topic] = counts.get(connection.topic, 0) + 1
             reader.deserialize(raw, connection.msgtype)
         assert {c.topic: c.msgtype for c in reader.connections} == {
-            spec.name: spec.msgtype for spec in PLANNER_TOPICS}
+            spec.name: spec.msgtype for spec in (*PLANNER_TOPICS, *VIEWER_TOPICS)
+            if spec.name in expected_counts or spec in PLANNER_TOPICS}
     assert {k: v for k, v in counts.items()} == expected_counts
     mcap_files = list(path.glob('*.mcap'))
     assert len(mcap_files) == 1
@@ -164,6 +166,10 @@ def test_the_golden_bag_is_small_complete_and_standard():
     assert counts['/hop_goals'] >= 1 and counts['/hop_goal'] >= 1
     assert counts['/com_state'] > 0
     assert 'bcr_hop/parameters_yaml' in bag.custom_data
+    # a demo bag shows the robot in Foxglove / RViz: /tf every tick, the static parts once
+    viewer = {spec.name: bag.count(spec.name) for spec in VIEWER_TOPICS}
+    assert viewer == {'/tf': counts['/joint_states'], '/tf_static': 1, '/robot_description': 1}
+    counts.update(viewer)
     _check_standard_readers(GOLDEN, {name: n for name, n in counts.items() if n})
 
 

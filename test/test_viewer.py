@@ -134,3 +134,15 @@ def test_adding_twice_replaces_the_viewer_topics(tmp_path, robot):
     first = add_viewer_topics(path, robot)
     assert add_viewer_topics(path, robot) == first
     assert read_bag(path).count('/tf_static') == 1
+
+
+def test_the_rewritten_bag_keeps_its_file_name_and_leaves_no_scratch(tmp_path, robot):
+    path = tmp_path / 'run_bag'
+    shutil.copytree(GOLDEN, path)
+    (path / 'bag.mcap').rename(path / 'run_bag.mcap')  # a bag folder named as rosbag2 does
+    metadata = (path / 'metadata.yaml').read_text().replace('bag.mcap', 'run_bag.mcap')
+    (path / 'metadata.yaml').write_text(metadata)
+    add_viewer_topics(path, robot)
+    assert sorted(p.name for p in path.iterdir()) == ['metadata.yaml', 'run_bag.mcap']
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['run_bag']
+    assert read_bag(path).count('/tf') > 0

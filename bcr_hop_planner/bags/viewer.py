@@ -208,12 +208,17 @@ def add_viewer_topics(bag_path: Path | str, robot: Any = None,
         added.append(BagMessage('/tf', 'tf2_msgs/msg/TFMessage', stamp, _tf_raw(store, moving)))
     messages = sorted([m for m in bag.messages if m.topic not in viewer] + added,
                       key=lambda m: m.log_time_ns)  # stable: same-time order is kept
-    staging = bag_path.with_name(bag_path.name + '.viewer-tmp')
-    if staging.exists():
-        shutil.rmtree(staging)
+    # Written next to the bag under the bag's own name (the MCAP file is named after its
+    # folder), then swapped in.
+    scratch = bag_path.with_name(bag_path.name + '.viewer-tmp')
+    if scratch.exists():
+        shutil.rmtree(scratch)
+    scratch.mkdir()
+    staging = scratch / bag_path.name
     with BagWriter(staging, [*specs, *VIEWER_TOPICS], bag.custom_data) as writer:
         for message in messages:
             writer.write(message.topic, message.log_time_ns, message.raw)
     shutil.rmtree(bag_path)
     staging.rename(bag_path)
+    scratch.rmdir()
     return {spec.name: sum(1 for m in added if m.topic == spec.name) for spec in VIEWER_TOPICS}

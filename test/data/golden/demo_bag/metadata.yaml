@@ -4,33 +4,37 @@ rosbag2_bagfile_information:
   custom_data:
     bcr_hop/control_rate_hz: '500'
     bcr_hop/parameters_yaml: "com_state_max_deviation_m: 0.15\ncom_state_timeout_s:
-      0.1\ncontrol_rate_hz: 500\ndiagnostics_rate_hz: 10.0\nfeet.half_separation:
-      0.0485\nfeet.length: 0.1\nfeet.width: 0.055\ngoal_queue_size: 16\nhop.T: 0.5\n\
-      hop.T1: 0.2\nhop.T2: 0.3\nhop.beta: 1.5\nhop.end_tolerance: 0.002\nhop.end_velocity_tolerance:
-      0.05\nhop.fz_margin: 0.5\nhop.fz_window: 0.25\nhop.gravity: 9.8\nhop.landing_correction:
-      true\nhop.lift_height: 0.02\nhop.max_ground_change: 0.05\nhop.max_hop_distance:
-      0.15\nhop.max_yaw_change: 0.8\nhop.q: [1.0, 2.0, 0.2, 0.1]\nhop.rkg_steps_per_phase:
-      100\nhop.vertical_mode: default\nhop.z1: 0.27\nhop.z2: 0.28\nhop.zT: 0.27\n\
-      hop.zmp_margin: 0.005\nhop.zmp_mode: constrained\nik.acceleration_limit: 5000.0\n\
-      ik.active_set_passes: 12\nik.angular_momentum: 3.0\nik.braking_fraction: 0.5\n\
-      ik.com: 10.0\nik.com_tolerance: 1.0e-06\nik.damping: 1.0e-06\nik.feet: 10.0\n\
-      ik.limit_passes: 3\nik.max_iterations: 4\nik.method: qp\nik.posture: 0.01\n\
+      0.1\ncontact_sensing: false\ncontrol_rate_hz: 500\ndiagnostics_rate_hz: 10.0\n\
+      feet.half_separation: 0.0485\nfeet.length: 0.1\nfeet.width: 0.055\ngoal_queue_size:
+      16\nhop.T: 0.5\nhop.T1: 0.2\nhop.T2: 0.3\nhop.beta: 1.5\nhop.end_tolerance:
+      0.002\nhop.end_velocity_tolerance: 0.05\nhop.fz_margin: 5.0\nhop.fz_window:
+      0.25\nhop.gravity: 9.8\nhop.landing_correction: true\nhop.lift_height: 0.02\n\
+      hop.max_com_height: 0.288\nhop.max_com_offset: 0.089\nhop.max_flight_apex: 0.045\n\
+      hop.max_ground_change: 0.05\nhop.max_hop_distance: 0.28\nhop.max_landing_duration:
+      0.4\nhop.max_takeoff_duration: 0.4\nhop.max_yaw_change: 0.8\nhop.min_com_height:
+      0.2\nhop.q: [1.0, 2.0, 0.2, 0.1]\nhop.reference_blend: 0.1\nhop.rkg_steps_per_phase:
+      100\nhop.timing: auto\nhop.vertical_mode: default\nhop.z1: 0.27\nhop.z2: 0.28\n\
+      hop.zT: 0.27\nhop.zmp_margin: 0.005\nhop.zmp_mode: constrained\nik.acceleration_limit:
+      5000.0\nik.active_set_passes: 12\nik.angular_momentum: 3.0\nik.braking_fraction:
+      0.5\nik.com: 10.0\nik.com_tolerance: 1.0e-06\nik.damping: 1.0e-06\nik.feet:
+      10.0\nik.limit_passes: 3\nik.max_iterations: 4\nik.method: qp\nik.posture: 0.01\n\
       ik.soft_progress: 0.8\nik.soft_tolerance: 1.0e-06\nik.sole_tolerance: 1.0e-06\n\
       ik.step_tolerance: 1.0e-05\nik.trunk_attitude: 0.03\nik.velocity_limits: false\n\
       limit_output: true\nlookahead: true\nplan_ahead_s: 0.01\nrealtime_priority:
-      0\nstart.com_height: 0.26\nstart.x: 0.0\nstart.y: 0.0\nstart.yaw: 0.0\ntiming_log_path:
-      ''\nurdf_path: ''\nworld_frame: world\n"
+      0\nrobot.characteristic_length: 0.0\nrobot.left_sole_frame: l_sole\nrobot.right_sole_frame:
+      r_sole\nrobot.trunk_frame: torso\nstart.com_height: 0.26\nstart.x: 0.0\nstart.y:
+      0.0\nstart.yaw: 0.0\ntiming_log_path: ''\nurdf_path: ''\nworld_frame: world\n"
     bcr_hop/recorded_by: bcr-hop demo
   duration:
     nanoseconds: 1300000000
   files:
   - duration:
       nanoseconds: 1300000000
-    message_count: 3433
+    message_count: 4086
     path: bag.mcap
     starting_time:
       nanoseconds_since_epoch: 1000000000
-  message_count: 3433
+  message_count: 4086
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
@@ -268,4 +272,73 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 651
+    topic_metadata:
+      name: /tf
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 100
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 1
+    topic_metadata:
+      name: /tf_static
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 1
+    topic_metadata:
+      name: /robot_description
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
   version: 9
