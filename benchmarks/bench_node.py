@@ -179,10 +179,12 @@ def main() -> int:
                         help='extra node parameter (repeatable), e.g. plan_ahead_s:=0.0')
     parser.add_argument('--realtime-priority', type=int, nargs='+', default=[0],
                         help='SCHED_FIFO priorities of the control thread to run (0 = off)')
+    parser.add_argument('--domain-id', type=int, default=None, metavar='ID',
+                        help='ROS_DOMAIN_ID to run in (default: a random one in 5-95)')
     parser.add_argument('--keep-log', default='', metavar='DIR',
                         help="keep each run's per-tick CSV (timing_log_path) in DIR")
     args = parser.parse_args()
-    domain = random.randint(5, 95)
+    domain = random.randint(5, 95) if args.domain_id is None else args.domain_id
     os.environ.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                        'ROS_DOMAIN_ID': str(domain)})
     print(f'planner_node benchmark: {os.cpu_count()} CPUs, ROS_DOMAIN_ID={domain}, '
