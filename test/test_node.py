@@ -512,3 +512,32 @@ def test_the_diagnostics_status_is_named_after_the_fully_qualified_node_name(con
         executor.shutdown()
         probe.destroy_node()
         node.destroy_node()
+
+
+def test_in_wall_clock_mode_the_polled_inputs_are_the_nodes_own_remapped_and_not_executed(
+        context):
+    """One node in the graph: the polled subscriptions follow the namespace and the remaps, and
+    no executor waits on them (the control thread takes their messages)."""
+    node = HopPlannerNode('hopper', namespace='/robot1', context=context,
+                          cli_args=['--ros-args', '-r', 'com_state:=estimator/com'],
+                          parameter_overrides=[Parameter('control_rate_hz', value=200),
+                                               Parameter('lookahead', value=False)])
+    probe = rclpy.create_node('graph_probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        executable = {sub.topic_name: executor.can_execute(sub) for sub in node.subscriptions}
+        assert executable == {'/robot1/estimator/com': False, '/robot1/hop_goal': False,
+                              '/robot1/hop_goals': False, '/robot1/robot_description': True}
+        assert sorted(name for name, _ in node.get_node_names_and_namespaces()
+                      if name != 'graph_probe') == ['hopper']
+        publisher = probe.create_publisher(Odometry, '/robot1/estimator/com', 10)
+        deadline = time.monotonic() + TIMEOUT_S
+        while node.received_counts['com_state'] < 3:
+            assert time.monotonic() < deadline, 'the remapped com_state was never taken in'
+            publisher.publish(Odometry(header=rm.header(0, 'world')))
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        node.destroy_node()

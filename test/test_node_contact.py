@@ -92,7 +92,7 @@ def test_without_contact_sensing_the_node_does_not_take_the_wrenches(context):
 
 
 def test_in_wall_clock_mode_the_wrenches_are_polled_by_the_control_thread(context):
-    """Wall clock: the sole wrenches come from the reader node, polled every tick."""
+    """Wall clock: the sole wrenches are polled by the control thread every tick."""
     import time
 
     import rclpy

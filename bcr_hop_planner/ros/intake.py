@@ -3,8 +3,10 @@
 Sim time: subscription callbacks (the lockstep drivers wait for ``received_counts``). Wall
 clock: polled by the control thread (:class:`Intake` ``poll_*``), not callbacks: an estimator
 at several kHz or a flood of goals would otherwise keep the executor thread, and the GIL the
-ticks need, busy. The polled subscriptions belong to a reader node of their own, kept out of
-the executor's wait set; their topics are resolved by the planner node, so remappings apply.
+ticks need, busy. The polled subscriptions are the planner node's own (``ros2 node info``
+lists them; namespace and remappings apply as to any other topic of the node), in a callback
+group that never lets the executor run them (:class:`PolledCallbackGroup`), which keeps them
+out of the executor's wait set: a message on them does not even wake the executor.
 
 Inputs are applied at the first tick with ``t_k >= header.stamp`` (zero stamp: the next tick).
 Sole wrenches (``left_foot_wrench``, ``right_foot_wrench``, ``geometry_msgs/WrenchStamped`` in
@@ -20,7 +22,7 @@ import threading
 import time
 from typing import Any, Callable, Optional
 
-import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
 
@@ -62,7 +64,6 @@ class Intake:
         self._status = status
         self._counts = received_counts
         self._log = log
-        self._reader: Optional[Node] = None
         self._com_subscription: Any = None
         self._goal_subscriptions: list = []
         self._wrench_subscriptions: list = []
@@ -76,7 +77,7 @@ class Intake:
 
         Args:
             node: The planner node.
-            polled: Wall clock: polled by the control thread from a reader node of their own.
+            polled: Wall clock: polled by the control thread (:class:`PolledCallbackGroup`).
             goal_qos: QoS of the goal subscriptions.
             wrenches: Also subscribe to the two sole wrenches.
         """
@@ -92,31 +93,21 @@ class Intake:
             for msg_type, topic, handle in goals:
                 node.create_subscription(msg_type, topic, handle, goal_qos)
             return
-        self._reader = rclpy.create_node(
-            f'{node.get_name()}_com_reader', context=node.context, use_global_arguments=False,
-            enable_rosout=False, start_parameter_services=False)
+        group = PolledCallbackGroup()
+        best_effort_newest = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                                        reliability=ReliabilityPolicy.BEST_EFFORT)
         # the newest COM sample only (depth 1)
-        self._com_subscription = self._reader.create_subscription(
-            Odometry, node.resolve_topic_name('com_state'), _ignore,
-            QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                       reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._com_subscription = node.create_subscription(
+            Odometry, 'com_state', _ignore, best_effort_newest, callback_group=group)
         for side, topic in WRENCH_TOPICS if wrenches else ():  # the newest force of each sole
-            self._wrench_subscriptions.append((side, self._reader.create_subscription(
-                WrenchStamped, node.resolve_topic_name(topic), _ignore,
-                QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                           reliability=ReliabilityPolicy.BEST_EFFORT))))
+            self._wrench_subscriptions.append((side, node.create_subscription(
+                WrenchStamped, topic, _ignore, best_effort_newest, callback_group=group)))
         # Goals within a time budget in the slack; reliable KEEP_ALL: what is not taken yet
         # waits in DDS, and the sender is throttled by flow control.
         for msg_type, topic, handle in goals:
-            subscription = self._reader.create_subscription(
-                msg_type, node.resolve_topic_name(topic), _ignore, goal_qos)
+            subscription = node.create_subscription(msg_type, topic, _ignore, goal_qos,
+                                                    callback_group=group)
             self._goal_subscriptions.append((subscription, msg_type, handle))
-
-    def close(self) -> None:
-        """Destroy the reader node (wall clock)."""
-        if self._reader is not None:
-            self._reader.destroy_node()
-            self._reader = None
 
     def input_time(self, stamp_ns: int) -> Optional[float]:
         """Controller time of an input stamp, or None (= the next tick).
@@ -276,6 +267,27 @@ class Intake:
         self._status.rejected(rejection, self._clock.last_tick_stamp_ns)
         self._log('warning', 'rejection',
                   f'goal rejected ({rejection.reason}): {rejection.message}')
+
+
+class PolledCallbackGroup(CallbackGroup):
+    """A callback group whose entities the executor never waits on nor runs.
+
+    rclpy's executors build each wait set from the entities whose group ``can_execute``
+    (``Executor._wait_for_ready_callbacks``), so the subscriptions of this group stay the
+    node's own, visible and remapped like the others, while only the control thread reads
+    them, with ``take_message``.
+    """
+
+    def can_execute(self, entity: Any) -> bool:
+        """Never: the control thread takes the messages itself."""
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Never (see :meth:`can_execute`)."""
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        """Nothing to release: nothing ever began."""
 
 
 def _ignore(msg: Any) -> None:

@@ -388,7 +388,6 @@ class HopPlannerNode(Node):
             self._timing.write_log()
         except OSError as exn:
             self.get_logger().error(f'cannot write timing_log_path: {exn}')
-        self._intake.close()
         super().destroy_node()
 
 
