@@ -21,6 +21,7 @@ from bcr_hop_planner.exceptions import BcrError
 SUBCOMMANDS = {
     'plan': 'plan one hop (the paper example or a goal) and print the table',
     'goal': 'send hop goals (one, or a sequence) to a running planner_node',
+    'status': "print a running planner_node's state from /diagnostics",
     'demo': 'run planner_node in sim-time lockstep on a hop sequence',
     'record': "record the planner node's input and output topics",
     'replay': 'replay a recorded bag into a fresh in-process planner node',
