@@ -134,9 +134,10 @@ def test_bcr_hop_status_prints_the_state_counters_and_rejection_of_a_running_nod
         assert values['last_rejection'] == rejection and values['rejected_total'] == '1'
         assert values['mode'] == 'idle' and int(values['ticks']) > 0
         assert values['control_rate_hz'] == '500' and values['sim_time'] == 'False'
-        _, err = probe.command(['status', '--node', '/nobody', '--timeout', '1'], processes,
+        # long enough to hear /hopper (discovery first) on a loaded machine
+        _, err = probe.command(['status', '--node', '/nobody', '--timeout', '8'], processes,
                                code=1)
-        assert 'no /diagnostics from /nobody within 1.0 s (planners heard: /hopper)' in err
+        assert 'no /diagnostics from /nobody within 8.0 s (planners heard: /hopper)' in err
     finally:
         probe.close()
         code = stop_process(process)
