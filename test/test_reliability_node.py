@@ -189,8 +189,8 @@ def test_goals_in_an_unknown_frame_are_rejected_naming_the_frame(run, frame):
 
 
 def test_goals_beyond_reach_or_timing_are_rejected_as_infeasible_and_the_node_goes_on(run):
-    for msg in (goal_msg(1.5), goal_msg(0.0, 0.0, yaw=2.5), goal_msg(0.09),  # ZMP cannot follow
-                goal_msg(-0.14), goal_msg(0.0, 0.13)):
+    for msg in (goal_msg(1.5), goal_msg(0.0, 0.0, yaw=2.5),
+                goal_msg(0.29), goal_msg(-0.3), goal_msg(0.0, 0.3)):  # beyond the legs' 0.28 m
         run.send(run.goal, msg, 'hop_goal')
     step_msg = goal_msg(0.03)
     step_msg.pose.position.z = 0.2  # a 20 cm step: beyond max_ground_change
@@ -200,7 +200,7 @@ def test_goals_beyond_reach_or_timing_are_rejected_as_infeasible_and_the_node_go
     run.send(run.goal, tilted, 'hop_goal')
     run.step(12)
     values = run.values()
-    assert values['rejected_infeasible'] == '6', values  # distance, yaw, ZMP x3, step
+    assert values['rejected_infeasible'] == '6', values  # distance x4, yaw, step
     assert values['rejected_invalid'] == '1' and values['hop_index'] == '0'
     assert run.level() == DiagnosticStatus.WARN
     run.send(run.goal, goal_msg(0.03), 'hop_goal')
@@ -317,8 +317,10 @@ def test_malformed_robot_descriptions_are_rejected_and_the_model_kept(run):
 
 
 # ------------------------------------------------------------------ unreachable IK targets
+# COM heights the legs cannot reach; with the paper's fixed timing the planner takes them (with
+# hop.timing 'auto' it refuses them: above max_com_height), so the IK is asked for them.
 UNREACHABLE = [Parameter('hop.z1', value=0.45), Parameter('hop.z2', value=0.45),
-               Parameter('hop.zT', value=0.45)]
+               Parameter('hop.zT', value=0.45), Parameter('hop.timing', value='fixed')]
 
 
 def hop_to_an_unreachable_height(harness: Lockstep) -> None:
