@@ -107,12 +107,18 @@ class SimResult:
         """Whether every hop met every acceptance criterion."""
         return not self.failures
 
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """The reported thresholds that hops exceed (bounces, torque saturation); not failures."""
+        return tuple(note for hop in self.hops for note in hop.notes())
+
     def as_dict(self) -> dict:
         """JSON-ready summary (without the frames)."""
         return {
             'hops': [hop.as_dict() for hop in self.hops],
             'passed': self.passed,
             'failures': list(self.failures),
+            'notes': list(self.notes),
             'pushes': list(self.pushes),
             'sim_time': self.sim_time,
             'control_ticks': self.control_ticks,
