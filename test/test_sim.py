@@ -224,7 +224,8 @@ def test_cli_sim_json_has_the_per_hop_keys():
     assert code == 0 and report['passed'] is True
     (hop,) = report['hops']
     for key in ('flight_time_planned', 'flight_time_measured', 'landing_error', 'max_tilt_deg',
-                'non_sole_contact', 'fell', 'min_zmp_margin'):
+                'non_sole_contact', 'fell', 'min_zmp_margin', 'bounces',
+                'torque_saturated_fraction'):
         assert key in hop
     assert hop['flight_time_planned'] == pytest.approx(0.1)
 
@@ -257,7 +258,7 @@ def test_the_ros_sim_sends_goals_as_the_robot_consumes_them():
     """A long run never overflows the node's goal queue: at most GOAL_WINDOW goals are out."""
     from bcr_hop_planner.ros.sim_driver import _Sequencer, GOAL_WINDOW
     goals = [(f'hop {k}', HopGoal(np.array([0.01 * k, 0.0]))) for k in range(100)]
-    sequencer = _Sequencer(loop=None, goals=goals, params=None, push=None)
+    sequencer = _Sequencer(loop=None, goals=goals, params=None)
     assert sequencer.goals_to_send(0.0, settle_time=0.3) is None  # still settling
     first = sequencer.goals_to_send(0.3, settle_time=0.3)
     assert len(first) == GOAL_WINDOW and sequencer.goals_to_send(0.31, 0.3) is None

@@ -12,8 +12,10 @@ process on a private ``rclpy.Context``; a driver node on the same executor plays
    in-process loop) for one control period of physics, then moves on to ``k + 1``.
 
 So each hop is planned by the node from the measured state, and the simulation runs as fast
-as the node and the physics allow. Goals go to ``hop_goals`` (``geometry_msgs/PoseArray``),
-all at once (the node chains them without stopping), or in two batches around a push.
+as the node and the physics allow. Goals go to ``hop_goals`` (``geometry_msgs/PoseArray``)
+as the robot consumes them (at most ``GOAL_WINDOW`` ahead; the node chains them without
+stopping), in batches split at each push: the goals before a push, then the push while the
+robot stands, then the next batch.
 
 Hop boundaries and the plan of each hop are read from the node's tick outputs (this driver
 wraps ``node.run_tick`` in-process); the measurements themselves come from the simulator only
@@ -214,7 +216,8 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
         goals: (name, HopGoal) pairs, sent to the node on ``hop_goals``.
         feet: Sole geometry of the sole boxes (the node uses its own parameters).
         sim_config: Physics and actuator settings.
-        pushes: At most one trunk push; the goals before it are sent first, the rest after.
+        pushes: Trunk pushes, at most one per hop; the goals before a push are sent first,
+            the push acts once the robot stands, then the goals after it go out.
         settle_time: Standing time before the first goal [s].
         frame_rate_hz: Keep qpos snapshots at this rate for rendering (0: none) [Hz].
         on_frame: Called with the MuJoCo data at each snapshot.
@@ -245,9 +248,11 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
     if isinstance(clock_step_ticks, bool) or int(clock_step_ticks) != clock_step_ticks \
             or clock_step_ticks < 1:
         raise BcrError(f'clock_step_ticks must be an integer >= 1, got {clock_step_ticks!r}')
-    if len(pushes) > 1:
-        raise BcrError(f'run_ros_sim supports one push, got {len(pushes)}')
     goals = list(goals)
+    indices = [push.hop_index for push in pushes]
+    if len(set(indices)) != len(indices) or not all(0 <= i < len(goals) for i in indices):
+        raise BcrError(f'push hop indices must be distinct hops of the sequence '
+                       f'(0..{len(goals) - 1}), got {indices}')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     context = rclpy.Context()
     rclpy.init(args=[], context=context, domain_id=ros_domain_id())
@@ -289,15 +294,19 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
 
 
 class _Sequencer:
-    """Goal batches, the push, and hop bookkeeping of one ROS run (driver-side state)."""
+    """Goal batches, the pushes, and hop bookkeeping of one ROS run (driver-side state).
 
-    def __init__(self, loop: ClosedLoopSim, goals, params, push: Optional[PushSpec]):
+    The goals are split into batches at the pushes: ``batches[i + 1]`` starts with the hop
+    that ``pushes[i]`` comes before.
+    """
+
+    def __init__(self, loop: ClosedLoopSim, goals, params, pushes: Sequence[PushSpec] = ()):
         self.loop = loop
         self.goals = goals
         self.params = params
-        self.push = push
-        self.batches = [goals] if push is None else [goals[:push.hop_index],
-                                                     goals[push.hop_index:]]
+        self.pushes = sorted(pushes, key=lambda push: push.hop_index)
+        bounds = [0, *(push.hop_index for push in self.pushes), len(goals)]
+        self.batches = [goals[start:end] for start, end in zip(bounds[:-1], bounds[1:])]
         self.hops: list = []
         self.applied: list = []
         self.next_goal = 0       # index in `goals` of the next hop the node will start
@@ -312,6 +321,11 @@ class _Sequencer:
         self.velocity_before = np.zeros(3)
         self.idle_since: Optional[float] = None
 
+    @property
+    def pending_push(self) -> Optional[PushSpec]:
+        """The push before the next batch, while a batch is open and another follows."""
+        return self.pushes[self.sent - 1] if 0 < self.sent < len(self.batches) else None
+
     def goals_to_send(self, t: float, settle_time: float) -> Optional[list]:
         """The goals to send at sim time ``t``, if any are due.
 
@@ -320,17 +334,19 @@ class _Sequencer:
         """
         if self.sent == 0 and t >= settle_time - 1e-9:
             self.sent, self.batch_sent = 1, 0
-        elif (self.sent == 1 and len(self.batches) == 2 and t >= self.t_push_end - 1e-9
-              and self.batch_sent == len(self.batches[0])):
+        elif (self.pending_push is not None and t >= self.t_push_end - 1e-9
+              and self.batch_sent == len(self.batches[self.sent - 1])):
+            push = self.pending_push
             after = self.loop.sim.com_state(self.loop.data)[1]
             self.applied.append({
-                'hop_index': self.push.hop_index,
-                'velocity_change_in_world': list(self.push.velocity_change_in_world),
-                'force_in_world': self.force.tolist(), 'duration': self.push.duration,
+                'hop_index': push.hop_index,
+                'velocity_change_in_world': list(push.velocity_change_in_world),
+                'force_in_world': self.force.tolist(), 'duration': push.duration,
                 'com_velocity_before': self.velocity_before.tolist(),
                 'com_velocity_after': after.tolist()})
             self.force = np.zeros(3)
-            self.sent, self.batch_sent = 2, 0
+            self.t_push_start = self.t_push_end = math.inf
+            self.sent, self.batch_sent = self.sent + 1, 0
         if self.sent == 0:
             return None
         batch = self.batches[self.sent - 1]
@@ -367,8 +383,8 @@ class _Sequencer:
             self.next_goal += 1
         idle = not self.active and out.plan is None
         self.idle_since = (t if self.idle_since is None else self.idle_since) if idle else None
-        push = self.push
-        if push is not None and self.sent == 1 and not math.isfinite(self.t_push_start) \
+        push = self.pending_push
+        if push is not None and not math.isfinite(self.t_push_start) \
                 and self.next_goal >= push.hop_index and idle:
             self.t_push_start = t + push.hold_before
             self.t_push_end = self.t_push_start + push.duration
@@ -392,7 +408,7 @@ class _Sequencer:
 
 def _lockstep(driver: _Driver, loop: ClosedLoopSim, goals, params, pushes, settle_time,
               began, timeout, clock_step_ticks: int) -> SimResult:
-    sequencer = _Sequencer(loop, goals, params, pushes[0] if pushes else None)
+    sequencer = _Sequencer(loop, goals, params, pushes)
     dt = 1.0 / driver.rate
     k = 0
     loop_began = time.monotonic()
