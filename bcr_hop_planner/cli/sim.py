@@ -20,23 +20,42 @@ import time
 
 import numpy as np
 
+RANDOM_DEFAULT_HOPS = 10   # hops of --sequence random without --hops
+PUSH_SPEED = 0.1           # velocity change of a push [m/s] (world +y)
+
 HELP = 'hop the shipped robot in MuJoCo (closed loop; ROS node in the middle unless --no-ros)'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the command-line options."""
     parser.add_argument('--json', action='store_true', help='print the result as JSON')
-    parser.add_argument('--sequence', choices=('demo', 'sim'), default='demo',
-                        help="'demo': the six hops of bcr-hop demo (default); 'sim': seven "
-                             'hops of --step length (forward, backward, lateral, diagonal, '
-                             'turn, turn back, in place)')
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument('--sequence', choices=('demo', 'sim', 'random'), default=None,
+                       help="'demo': the six hops of bcr-hop demo (default); 'sim': seven "
+                            'hops of --step length (forward, backward, lateral, diagonal, '
+                            "turn, turn back, in place); 'random': --hops random hops "
+                            '(in place, step, turn, step+turn) drawn from --seed, each '
+                            'relative to the previous landing pose')
+    which.add_argument('--goals', metavar='"x,y,yaw;..."', default=None,
+                       help='explicit landing poses of the feet midpoint in the world '
+                            '[m, m, rad] (yaw optional), as bcr-hop demo --sequence')
     parser.add_argument('--hops', type=int, default=0,
                         help='number of hops to run; more than the sequence repeats it from '
-                             'where it ended (default: the sequence once)')
+                             'where it ended (default: the sequence once; '
+                             f'{RANDOM_DEFAULT_HOPS} for --sequence random)')
+    parser.add_argument('--seed', type=int, default=None,
+                        help='seed of --sequence random (default 0)')
     parser.add_argument('--step', type=float, default=None,
-                        help='hop length of --sequence sim [m] (default 0.04)')
+                        help='hop length of --sequence sim [m] (default 0.04); with '
+                             '--sequence random the longest step (default 0.04)')
     parser.add_argument('--push', action='store_true',
-                        help='push the trunk (0.1 m/s sideways) before the last hop')
+                        help='push the trunk (--push-speed, world +y) before the last hop')
+    parser.add_argument('--push-every', type=int, default=0, metavar='K',
+                        help='push the trunk (--push-speed, world +y) before every K-th hop '
+                             '(hops K, 2K, ... counted from 1)')
+    parser.add_argument('--push-speed', type=float, default=PUSH_SPEED, metavar='V',
+                        help='velocity change of a push [m/s], world +y (negative: -y; '
+                             f'default {PUSH_SPEED})')
     parser.add_argument('--render', metavar='PATH', default=None,
                         help='write an animated GIF (MUJOCO_GL=egl offscreen) to PATH')
     parser.add_argument('--no-ros', action='store_true',
@@ -58,12 +77,35 @@ DEMO_NAMES = ('forward', 'backward', 'lateral', 'diagonal', 'turn', 'in place')
 
 
 def _pattern(args):
-    """The hop pattern: the demo's own sequence, or the 7-hop one of this command."""
+    """The hop pattern: the demo's own sequence, the 7-hop one, random hops or --goals."""
     from bcr_hop_planner.planning.config import HopGoal
-    from bcr_hop_planner.exceptions import ConfigError
+    from bcr_hop_planner.exceptions import BcrError, ConfigError
     from bcr_hop_planner.sim.closed_loop import DEMO_STEP, demo_goals
 
-    if args.sequence == 'demo':
+    if args.seed is not None and args.sequence != 'random':
+        raise ConfigError('--seed applies to --sequence random only')
+    if args.goals is not None:
+        if args.step is not None:
+            raise ConfigError('--step does not apply to --goals')
+        from bcr_hop_planner.ros.demo import parse_sequence
+        try:
+            targets = parse_sequence(args.goals)
+        except BcrError as exn:
+            raise ConfigError(f'--goals: {exn}') from exn
+        return [(f'goal {i}', HopGoal(np.array([target.x, target.y]), yaw=target.yaw))
+                for i, target in enumerate(targets)]
+    if args.sequence == 'random':
+        from bcr_hop_planner.sim.goals import random_goals, RandomGoalLimits
+        if args.step is not None and not 0.0 < args.step <= 0.1:
+            raise ConfigError(f'--step of --sequence random must be in (0, 0.1] m, got '
+                              f'{args.step}')
+        limits = RandomGoalLimits() if args.step is None else RandomGoalLimits(
+            max_distance=args.step, min_distance=min(RandomGoalLimits.min_distance, args.step))
+        seed = 0 if args.seed is None else args.seed
+        if seed < 0:
+            raise ConfigError(f'--seed must be >= 0, got {seed}')
+        return random_goals(args.hops or RANDOM_DEFAULT_HOPS, seed, limits)
+    if args.sequence in (None, 'demo'):
         if args.step is not None:
             raise ConfigError('--step applies to --sequence sim only')
         from bcr_hop_planner.ros.demo import DEFAULT_SEQUENCE
@@ -92,15 +134,31 @@ def _goals(args):
     return goals[:args.hops] if args.hops else goals
 
 
+def _pushes(args, goals) -> list:
+    """The pushes of --push (before the last hop) and --push-every K (hops K, 2K, ...)."""
+    from bcr_hop_planner.exceptions import ConfigError
+    from bcr_hop_planner.sim.closed_loop import PushSpec
+
+    if args.push_every < 0:
+        raise ConfigError(f'--push-every must be >= 0 hops, got {args.push_every}')
+    if not math.isfinite(args.push_speed) or abs(args.push_speed) > 1.0:
+        raise ConfigError(f'--push-speed must be in [-1, 1] m/s, got {args.push_speed}')
+    indices = set(range(args.push_every - 1, len(goals), args.push_every)) \
+        if args.push_every else set()
+    if args.push:
+        indices.add(len(goals) - 1)
+    return [PushSpec(index, (0.0, args.push_speed, 0.0)) for index in sorted(indices)]
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; print the table or JSON; 0 if every hop passed."""
     if args.render:
         os.environ.setdefault('MUJOCO_GL', 'egl')
-    from bcr_hop_planner.sim.closed_loop import PushSpec
-    from bcr_hop_planner.sim.monitor import format_table
+    from bcr_hop_planner.sim.monitor import (format_table, MAX_BOUNCES,
+                                             MAX_TORQUE_SATURATED_FRACTION)
 
     goals = _goals(args)
-    pushes = [PushSpec(len(goals) - 1, (0.0, 0.1, 0.0))] if args.push else []
+    pushes = _pushes(args, goals)
     frame_rate = 100.0 if args.render else 0.0
     wall_start = time.perf_counter()   # wall time only to report the real-time factor
     if args.no_ros:
@@ -144,6 +202,11 @@ def run(args: argparse.Namespace) -> int:
         print('PASS: every hop met the criteria' if result.passed else 'FAIL:')
         for reason in result.failures:
             print(f'  {reason}')
+        if result.notes:
+            print(f'reported, not failing (bounces > {MAX_BOUNCES}, torque at a limit in more '
+                  f'than {100 * MAX_TORQUE_SATURATED_FRACTION:.0f} % of the control steps):')
+            for note in result.notes:
+                print(f'  {note}')
     sys.stdout.flush()
     return 0 if result.passed else 1
 
