@@ -179,6 +179,9 @@ def test_bounces_and_saturation_are_reported_not_failures():
     notes = hop.notes()
     assert len(notes) == 2 and 'bounces=2' in notes[0]
     assert 'torque_saturated_fraction' in notes[1]
+    from bcr_hop_planner.cli.sim import _reported
+    lines = _reported([hop])
+    assert len(lines) == 2 and '0 (2)' in lines[0] and '1 of 1 hops (30-30 %)' in lines[1]
 
 
 # ---- the command line -----------------------------------------------------------------------

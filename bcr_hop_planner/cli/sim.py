@@ -154,8 +154,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the simulation; print the table or JSON; 0 if every hop passed."""
     if args.render:
         os.environ.setdefault('MUJOCO_GL', 'egl')
-    from bcr_hop_planner.sim.monitor import (format_table, MAX_BOUNCES,
-                                             MAX_TORQUE_SATURATED_FRACTION)
+    from bcr_hop_planner.sim.monitor import format_table
 
     goals = _goals(args)
     pushes = _pushes(args, goals)
@@ -202,13 +201,28 @@ def run(args: argparse.Namespace) -> int:
         print('PASS: every hop met the criteria' if result.passed else 'FAIL:')
         for reason in result.failures:
             print(f'  {reason}')
-        if result.notes:
-            print(f'reported, not failing (bounces > {MAX_BOUNCES}, torque at a limit in more '
-                  f'than {100 * MAX_TORQUE_SATURATED_FRACTION:.0f} % of the control steps):')
-            for note in result.notes:
-                print(f'  {note}')
+        for line in _reported(result.hops):
+            print(f'reported, not failing: {line}')
     sys.stdout.flush()
     return 0 if result.passed else 1
+
+
+def _reported(hops) -> list[str]:
+    """One line per reported threshold (bounces, torque saturation) that some hops exceed."""
+    from bcr_hop_planner.sim.monitor import MAX_BOUNCES, MAX_TORQUE_SATURATED_FRACTION
+
+    lines = []
+    bouncing = [f'{hop.index} ({hop.bounces})' for hop in hops if hop.bounces > MAX_BOUNCES]
+    if bouncing:
+        lines.append(f'bounces > {MAX_BOUNCES} on hop (bounces) {", ".join(bouncing)}')
+    saturated = [100.0 * hop.torque_saturated_fraction for hop in hops
+                 if hop.torque_saturated_fraction > MAX_TORQUE_SATURATED_FRACTION]
+    if saturated:
+        lines.append(f'an actuator at its torque limit in more than '
+                     f'{100 * MAX_TORQUE_SATURATED_FRACTION:.0f} % of the control steps on '
+                     f'{len(saturated)} of {len(hops)} hops ({min(saturated):.0f}-'
+                     f'{max(saturated):.0f} %)')
+    return lines
 
 
 GIF_MAX_BYTES = 1_500_000
