@@ -5,8 +5,13 @@ lockstep on ``/clock``): the simulator publishes ``/clock`` and its COM estimate
 ``com_state``, sends the goals on ``hop_goal`` and tracks the node's ``joint_states``. With
 ``--no-ros`` the same physics runs with the planner and the IK called directly.
 
+The hops: the demo's six (default), ``--sequence sim``, ``--sequence random --seed N`` (random
+hops within reach, :func:`bcr_hop_planner.sim.goals.random_goals`) or ``--goals`` (explicit
+landing poses); pushes with ``--push`` (before the last hop) and ``--push-every K``.
+
 Prints the per-hop table (or, with ``--json``, an object with a ``hops`` list in SI units) and
-exits 0 when every hop met the acceptance criteria of issue 7, 1 otherwise.
+exits 0 when every hop met the acceptance criteria of issue 7, 1 otherwise. Bounces and torque
+saturation are reported against their thresholds (``notes``) but do not fail a run.
 """
 
 from __future__ import annotations
