@@ -146,8 +146,10 @@ def test_contact_flicker_shorter_than_the_debounce_is_no_bounce():
     at_debounce = _series((0.01, True), (BOUNCE_DEBOUNCE, False), (0.01, True))
     assert count_bounces(at_debounce[:, None], DT) == 1
     assert count_bounces(flicker[:, None], DT, debounce=0.0) == 2
-    with pytest.raises(ValueError):
+    with pytest.raises(ConfigError, match='one column per sole|N, S'):
         count_bounces(flicker, DT)     # one column per sole
+    with pytest.raises(ConfigError, match='dt > 0'):
+        count_bounces(flicker[:, None], 0.0)
 
 
 def test_the_saturated_fraction_counts_steps_with_any_joint_at_its_limit():

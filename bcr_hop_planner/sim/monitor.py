@@ -32,6 +32,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
+from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.planning.config import HopGoal, HopParams
 from bcr_hop_planner.sim.mujoco_model import SimModel, polygon_margin, support_polygon
 
@@ -69,12 +70,15 @@ def count_bounces(sole_contacts: np.ndarray, dt: float,
 
     Returns:
         The number of bounces, summed over the soles.
+
+    Raises:
+        ConfigError: Not one column per sole, or a bad ``dt`` or ``debounce``.
     """
     contacts = np.asarray(sole_contacts, dtype=bool)
     if contacts.ndim != 2:
-        raise ValueError(f'sole_contacts must be (N, S), got shape {contacts.shape}')
+        raise ConfigError(f'sole_contacts must be (N, S), got shape {contacts.shape}')
     if not dt > 0.0 or not debounce >= 0.0:
-        raise ValueError(f'need dt > 0 and debounce >= 0, got {dt=}, {debounce=}')
+        raise ConfigError(f'need dt > 0 and debounce >= 0, got {dt=}, {debounce=}')
     bounces = 0
     for column in contacts.T:
         edges = np.flatnonzero(np.diff(np.concatenate(([0], column.astype(int), [0]))))
@@ -289,7 +293,7 @@ class HopMonitor:
         self._sole_contacts.append((left, right))
         sole_contact = left or right
         torque = data.qfrc_actuator[self.sim.joint_dof_adr]
-        self._step_ratio = max(self._step_ratio, float(np.max(np.abs(torque) / self._effort)))
+        self._step_ratio = max(self._step_ratio, float(torque_ratios(torque, self._effort)[0]))
         t = float(data.time) - self.t_start
         if not sole_contact and not self.airborne:
             self.airborne = True
