@@ -376,7 +376,7 @@ class _Sequencer:
             self.next_goal += 1
         if out.new_plan and self.next_goal < len(self.goals):
             name, goal = self.goals[self.next_goal]
-            monitor.begin(loop.data, self.next_goal, name, goal, self.params,
+            monitor.begin(loop.data, self.next_goal, name, goal, out.plan.params,
                           out.plan.start.com.velocity_in_world,
                           out.plan.end_state.position_in_world)
             self.active = True

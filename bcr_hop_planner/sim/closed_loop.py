@@ -313,8 +313,9 @@ class ClosedLoopSim:
             return self.monitor.end(self.data)
         if self.resync:
             self.resync_reference()
-        self.monitor.begin(self.data, index, name, goal, params, start.com.velocity_in_world,
-                           plan.end_state.position_in_world)
+        # the plan's own params: auto timing may have chosen other T1, T2, T
+        self.monitor.begin(self.data, index, name, goal, plan.params,
+                           start.com.velocity_in_world, plan.end_state.position_in_world)
         ticks = int(round(plan.duration / dt))
         for k in range(ticks):
             self._track(plan.sample(k * dt))
