@@ -16,6 +16,12 @@ initial ZMP). Blending the acceleration too was measured worse: on the demo, a h
 from rest then has its ZMP start under the COM and overshoot, 28 ms outside the soles.
 The ZMP of a sample is recomputed from the blended COM with the plan's relation
 ``a_xy = w^2 (c_xy - zmp_xy)``, ``w^2 = (a_z + g) / (c_z - ground)``.
+
+The price, measured in MuJoCo (``bcr-hop sim --push``, the node in the loop, 2026-12-21): there
+the estimate differs from the reference by the servos' tracking error, and the step used to
+reset it once per hop. Landing errors of the six hops: 1.2-7.5 mm with ``reference_blend``
+0.1 s, 2.7-6.4 mm with 0.03 s, 1.7-3.4 mm with 0 (the step); the published motion of the
+demo with 0: one tick of Fz = -2.7 m g and 20 ms of ZMP outside the soles per hop boundary.
 """
 
 from __future__ import annotations
