@@ -50,7 +50,9 @@
       max_ground_change: 0.05  # [m] Largest height difference between take-off and landing ground, >= 0
       end_tolerance: 0.002  # [m] Constrained mode with landing correction: largest accepted distance of the executed COM end position from the goal, > 0; beyond it the goal is out of reach of a ZMP that stays inside the feet (InfeasibleGoal)
       end_velocity_tolerance: 0.05  # [m/s] The same for the end velocity, > 0
-      reference_blend: 0.1  # [s] A hop planned from a COM estimate that differs from the reference where the previous hop ended: its published COM starts on that reference and joins the plan within this time (position and velocity continuous; :mod:`bcr_hop_planner.planning.blend`), >= 0 (0: the reference steps onto the estimate at the hop start). Lengthened, up to T1, until the blended ZMP stays inside the take-off soles
+      reference_blend: 0.1  # [s] A hop planned from a COM estimate that differs from the reference where the previous hop ended by at most reference_blend_max_offset and reference_blend_max_velocity: its published COM starts on that reference and joins the plan within this time (position and velocity continuous; :mod:`bcr_hop_planner.planning.blend`), >= 0 (0: the reference steps onto the estimate at the hop start). Lengthened, up to T1, until the blended ZMP stays inside the take-off soles
+      reference_blend_max_offset: 0.001  # [m] Largest COM position difference (estimate - reference) that is blended, >= 0; beyond it the reference steps onto the estimate (a real deviation: the robot's feet or a push; the step resets the tracking error)
+      reference_blend_max_velocity: 0.05  # [m/s] The same for the COM velocity difference, >= 0
       timing: 'auto'  # [-] 'auto' (a goal the given T1, T2, T cannot reach gets the fastest timing within the bounds below, and ZMP targets anywhere in the feet) or 'fixed' (the given timing only, the paper's method) (auto | fixed)
       max_takeoff_duration: 0.4  # [s] Auto timing: longest take-off support T1, > 0
       max_landing_duration: 0.4  # [s] Auto timing: longest landing support T - T2, > 0

@@ -32,7 +32,7 @@ def com_series(plan, t_end, dt=DT):
 
 def test_the_samples_start_on_the_reference_and_end_on_the_plan():
     start = standing_start()
-    reference = offset_reference(start, [0.001, -0.0005, 0.0002], [0.03, -0.02, 0.03])
+    reference = offset_reference(start, [0.0005, -0.0003, 0.0002], [0.03, -0.02, 0.03])
     blended = plan_hop(start, GOAL, reference=reference)
     plain = plan_hop(start, GOAL)
     s0 = blended.sample(0.0)
@@ -93,13 +93,25 @@ def test_the_blended_zmp_is_the_lipm_zmp_of_the_blended_com_and_stays_in_the_sol
         assert polygon_margin(s.support_polygon_in_world, z[:2]) >= 0.0
 
 
-def test_a_large_offset_lengthens_the_blend_up_to_t1():
+def test_a_larger_offset_lengthens_the_blend_up_to_t1():
     start = standing_start()
     small = plan_hop(start, GOAL, reference=offset_reference(start, [0, 0, 0], [0.005, 0, 0]))
-    large = plan_hop(start, GOAL, reference=offset_reference(start, [0, 0, 0], [0.2, 0, 0]))
+    large = plan_hop(start, GOAL, reference=offset_reference(start, [0, 0, 0], [0.045, 0, 0]))
     assert small.reference_blend.duration_s == pytest.approx(HopParams().reference_blend)
     assert large.reference_blend.duration_s > small.reference_blend.duration_s
     assert large.reference_blend.duration_s <= HopParams().T1
+
+
+@pytest.mark.parametrize('dp, dv', [([0.0011, 0.0, 0.0], [0.0, 0.0, 0.0]),
+                                    ([0.0, 0.0, 0.0], [0.0, 0.051, 0.0])])
+def test_a_real_deviation_is_not_blended_the_reference_steps_onto_the_estimate(dp, dv):
+    """Beyond reference_blend_max_offset (1 mm) / _max_velocity (0.05 m/s): a push, the feet."""
+    start = standing_start()
+    plan = plan_hop(start, GOAL, reference=offset_reference(start, dp, dv))
+    assert plan.reference_blend is None and plan.reference is not None
+    plain = plan_hop(start, GOAL)
+    assert np.array_equal(plan.sample(0.0).com_position_in_world,
+                          plain.sample(0.0).com_position_in_world)
 
 
 @pytest.mark.parametrize('name', ['reference_equal', 'blend_off'])
@@ -137,6 +149,8 @@ def test_every_varied_scenario_starts_continuous_from_a_perturbed_reference():
 def test_bad_blend_inputs_are_refused():
     with pytest.raises(ConfigError, match='reference_blend'):
         HopParams(reference_blend=-0.1)
+    with pytest.raises(ConfigError, match='reference_blend_max_velocity'):
+        HopParams(reference_blend_max_velocity=-1.0)
     with pytest.raises(ConfigError, match='duration_s'):
         ReferenceBlend(np.zeros(3), np.zeros(3), 0.0)
     with pytest.raises(ConfigError, match='reference must be a ComState'):

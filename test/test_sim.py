@@ -270,3 +270,23 @@ def test_the_ros_sim_sends_goals_as_the_robot_consumes_them():
         assert sequencer.goals_sent - sequencer.next_goal <= GOAL_WINDOW
     assert [g.landing_midpoint_in_world[0] for g in sent] == [
         g.landing_midpoint_in_world[0] for _, g in goals]
+
+
+@pytest.mark.parametrize('argv', [
+    ['sim', '--json'],                                          # the default run, 6 hops
+    ['sim', '--json', '--sequence', 'random', '--seed', '1', '--hops', '20',
+     '--push-every', '10'],                                     # 20 random hops, 2 pushes
+], ids=['default', 'random-20-pushes'])
+def test_the_cli_sim_runs_through_the_node_pass(argv):
+    """What a newcomer runs: `bcr-hop sim` and a 20-hop random run with pushes, both PASS."""
+    from bcr_hop_planner.cli.main import main
+    out = io.StringIO()
+    with redirect_stdout(out):
+        code = main(argv)
+    report = json.loads(out.getvalue())
+    assert code == 0 and report['passed'] is True, report.get('failures')
+    hops = int(argv[argv.index('--hops') + 1]) if '--hops' in argv else 6
+    assert len(report['hops']) == hops
+    for hop in report['hops']:
+        assert hop['landing_error'] <= 0.010 and hop['max_tilt_deg'] < 20.0, hop
+        assert not hop['fell'] and not hop['non_sole_contact'], hop

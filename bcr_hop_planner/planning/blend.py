@@ -17,11 +17,15 @@ from rest then has its ZMP start under the COM and overshoot, 28 ms outside the 
 The ZMP of a sample is recomputed from the blended COM with the plan's relation
 ``a_xy = w^2 (c_xy - zmp_xy)``, ``w^2 = (a_z + g) / (c_z - ground)``.
 
-The price, measured in MuJoCo (``bcr-hop sim --push``, the node in the loop, 2026-12-21): there
-the estimate differs from the reference by the servos' tracking error, and the step used to
-reset it once per hop. Landing errors of the six hops: 1.2-7.5 mm with ``reference_blend``
-0.1 s, 2.7-6.4 mm with 0.03 s, 1.7-3.4 mm with 0 (the step); the published motion of the
-demo with 0: one tick of Fz = -2.7 m g and 20 ms of ZMP outside the soles per hop boundary.
+Only small offsets are blended (``HopParams.reference_blend_max_offset``, 1 mm, and
+``_max_velocity``, 0.05 m/s): like the demo's, whose estimate is its reference extrapolated by
+12 ms (0.2 mm, 0.036 m/s). A larger offset is taken as real and the reference steps onto the
+estimate. Measured in MuJoCo (the node in the loop, 2026-12-21): there the estimate drifts from
+the reference hop after hop (the landing feet are planned, not measured: -0.3, -0.7, -1.4,
+-2.9, ... -10.7 mm over 12 random hops when every offset is blended), and the step resets it.
+Blending every offset: the six-hop push run lands within 7.5 mm (1.7-3.4 mm with the step),
+20 random hops with 2 pushes land up to 17.7 mm off; the published motion of the demo with
+the step: one tick of Fz = -2.7 m g and 20 ms of ZMP outside the soles per hop boundary.
 """
 
 from __future__ import annotations
@@ -124,13 +128,17 @@ def fit_reference_blend(reference: ComState, position: np.ndarray, velocity: np.
         zmp_of: ``zmp_of(blend, t)``: the blended sample's ZMP at ``t`` [m].
 
     Returns:
-        None when the offset is zero or ``params.reference_blend`` is 0; else the shortest
+        None when the offset is zero, ``params.reference_blend`` is 0, or the offset is
+        larger than ``reference_blend_max_offset`` / ``_max_velocity``; else the shortest
         ``reference_blend * stretch`` (capped at T1) whose ZMP stays inside ``polygon`` on
         ``BLEND_CHECKS`` instants, or the one of duration T1.
     """
     offsets = (reference.position_in_world - position, reference.velocity_in_world - velocity)
     if params.reference_blend <= 0.0 or not any(np.any(o) for o in offsets):
         return None
+    if (np.linalg.norm(offsets[0]) > params.reference_blend_max_offset
+            or np.linalg.norm(offsets[1]) > params.reference_blend_max_velocity):
+        return None  # a real deviation: the reference steps onto the estimate
     normals, bounds = polygon_halfplanes(polygon, 0.0)
     blend = None
     for stretch in BLEND_STRETCHES:

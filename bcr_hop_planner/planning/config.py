@@ -31,6 +31,7 @@ _UPPER_BOUNDS = {
     'lift_height': 1.0, 'gravity': 50.0, 'zmp_margin': 0.2, 'fz_margin': 50.0,
     'max_hop_distance': 10.0, 'max_yaw_change': 2.0 * math.pi, 'max_ground_change': 2.0,
     'end_tolerance': 1.0, 'end_velocity_tolerance': 10.0, 'reference_blend': 5.0,
+    'reference_blend_max_offset': 1.0, 'reference_blend_max_velocity': 10.0,
     'max_takeoff_duration': 5.0, 'max_landing_duration': 5.0, 'max_flight_apex': 1.0,
     'min_com_height': 3.0, 'max_com_height': 3.0, 'max_com_offset': 1.0,
 }
@@ -112,11 +113,16 @@ class HopParams:
             out of reach of a ZMP that stays inside the feet (``InfeasibleGoal``).
         end_velocity_tolerance: The same for the end velocity [m/s], > 0.
         reference_blend: A hop planned from a COM estimate that differs from the reference
-            where the previous hop ended: its published COM starts on that reference and
+            where the previous hop ended by at most ``reference_blend_max_offset`` and
+            ``reference_blend_max_velocity``: its published COM starts on that reference and
             joins the plan within this time (position and velocity continuous;
             :mod:`bcr_hop_planner.planning.blend`) [s], >= 0 (0: the reference steps onto
             the estimate at the hop start). Lengthened, up to T1, until the blended ZMP stays
             inside the take-off soles.
+        reference_blend_max_offset: Largest COM position difference (estimate - reference)
+            that is blended [m], >= 0; beyond it the reference steps onto the estimate (a
+            real deviation: the robot's feet or a push; the step resets the tracking error).
+        reference_blend_max_velocity: The same for the COM velocity difference [m/s], >= 0.
         timing: ``'auto'`` (a goal the given T1, T2, T cannot reach gets the fastest timing
             within the bounds below, and ZMP targets anywhere in the feet) or ``'fixed'``
             (the given timing only, the paper's method).
@@ -155,6 +161,8 @@ class HopParams:
     end_tolerance: float = 0.002
     end_velocity_tolerance: float = 0.05
     reference_blend: float = 0.1
+    reference_blend_max_offset: float = 0.001
+    reference_blend_max_velocity: float = 0.05
     timing: str = 'auto'
     max_takeoff_duration: float = 0.4
     max_landing_duration: float = 0.4
@@ -168,7 +176,8 @@ class HopParams:
         for name in ('T1', 'T2', 'T', 'z1', 'z2', 'zT', 'beta', 'lift_height', 'gravity',
                      'zmp_margin', 'fz_margin', 'fz_window', 'max_hop_distance',
                      'max_yaw_change', 'max_ground_change', 'end_tolerance',
-                     'end_velocity_tolerance', 'reference_blend', 'max_takeoff_duration',
+                     'end_velocity_tolerance', 'reference_blend', 'reference_blend_max_offset',
+                     'reference_blend_max_velocity', 'max_takeoff_duration',
                      'max_landing_duration',
                      'max_flight_apex', 'min_com_height', 'max_com_height', 'max_com_offset'):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
@@ -211,9 +220,10 @@ class HopParams:
                 f'<= 1e9), got q={self.q}')
         if self.lift_height < 0.0:
             raise ConfigError(f'lift_height must be >= 0 m, got lift_height={self.lift_height}')
-        if self.reference_blend < 0.0:
-            raise ConfigError(f'reference_blend must be >= 0 s, got reference_blend='
-                              f'{self.reference_blend}')
+        for name in ('reference_blend', 'reference_blend_max_offset',
+                     'reference_blend_max_velocity'):
+            if getattr(self, name) < 0.0:
+                raise ConfigError(f'{name} must be >= 0, got {name}={getattr(self, name)}')
         if self.gravity <= 0.0:
             raise ConfigError(f'gravity must be > 0 m/s^2, got gravity={self.gravity}')
         if self.zmp_margin < 0.0:
