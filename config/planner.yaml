@@ -45,7 +45,7 @@
       landing_correction: true  # [-] Iterate the plan so that the re-integrated COM ends on the goal
       rkg_steps_per_phase: 100  # [-] Runge-Kutta-Gill steps in each support phase (eq. 4 re-integration)
       fz_window: 0.25  # [-] Fraction of each support phase, next to lift-off/landing, over which the default profile's bound on z'' + g ramps linearly from 0 to fz_margin, in (0, 1)
-      max_hop_distance: 0.28  # [m] Largest horizontal distance between the take-off and landing feet midpoints, > 0
+      max_hop_distance: 0.06  # [m] Largest horizontal distance between the take-off and landing feet midpoints, > 0. The default is the planner's reach for the shipped robot, its leg from hip to sole (robot.hop_bounds.hop_bounds). The node ships 0.06 m (hop.max_hop_distance): what the robot executes in MuJoCo (bcr-hop sim --goals, 2026-12-21: 0.06 m lands within the sim's criteria forward and sideways, 0.07 m forward tilts the trunk 21 deg, 0.08 m 23.5 deg, 0.10 m 28 deg, 0.15 m falls)
       max_yaw_change: 0.8  # [rad] Largest change of foot yaw in one hop, > 0
       max_ground_change: 0.05  # [m] Largest height difference between take-off and landing ground, >= 0
       end_tolerance: 0.002  # [m] Constrained mode with landing correction: largest accepted distance of the executed COM end position from the goal, > 0; beyond it the goal is out of reach of a ZMP that stays inside the feet (InfeasibleGoal)

@@ -55,6 +55,7 @@ def test_goal_overrides_and_an_unreachable_goal(capsys):
     report = json.loads(capsys.readouterr().out)
     assert 'error' in report['default']
     assert report['default']['condition'] == 'max_hop_distance'
+    assert 'nearest reachable landing point' in report['default']['error']
 
 
 WHOLEBODY_KEYS = ('zmp_error_max', 'zmp_outside_support_s', 'flight_angular_momentum_max',

@@ -128,7 +128,7 @@ def test_the_node_process_hops_to_goals_and_survives_a_bad_one():
         out = probe.command([os.path.join(BIN, 'bcr-hop'), 'goal', '--x', '0.6'], process,
                             code=1)
         assert 'goal 1 (x=+0.600 y=+0.000 yaw=+0.00): rejected (infeasible): hop distance' in out
-        assert 'exceeds max_hop_distance=0.28 m' in out
+        assert 'exceeds max_hop_distance=0.06 m' in out
         assert probe.diagnostics[-1]['planned_from'] == 'estimate'
         for array in probe.markers:
             assert array.markers

@@ -121,7 +121,7 @@ def test_bcr_hop_status_prints_the_state_counters_and_rejection_of_a_running_nod
                          'the rejection', processes)
         rejection = probe.diagnostics['/hopper']['last_rejection']
         assert rejection.startswith('infeasible: hop distance') and \
-            'exceeds max_hop_distance=0.28 m' in rejection
+            'exceeds max_hop_distance=0.06 m' in rejection
         out, _ = probe.command(['status'], processes)  # the only planner on the domain
         assert out.startswith('/hopper: ') and '  state: mode=idle phase=' in out
         assert ' hops_completed=0 ' in out and 'rejected_infeasible=1' in out

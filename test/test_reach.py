@@ -6,7 +6,6 @@ import dataclasses
 import io
 import json
 import math
-import time
 from contextlib import redirect_stdout
 import warnings
 
@@ -22,7 +21,9 @@ from bcr_hop_planner.planning.config import FootGeometry, standing_start
 from bcr_hop_planner.planning.horizontal import polygon_margin
 from bcr_hop_planner.planning.planner import plan_hop
 
-PARAMS = HopParams()
+#: The planner's reach: up to the leg (robot.hop_bounds); the node's default max_hop_distance
+#: (0.06 m) is what the shipped robot executes in MuJoCo.
+PARAMS = HopParams(max_hop_distance=0.28)
 
 
 @pytest.fixture(autouse=True)
@@ -65,14 +66,14 @@ def assert_guarantees(plan, params: HopParams = PARAMS) -> None:
 
 @pytest.mark.parametrize('angle', [0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0])
 def test_from_rest_the_planner_reaches_15_cm_in_every_direction(angle):
-    plan = plan_hop(standing_start(), on_ray(angle, 0.15))
+    plan = plan_hop(standing_start(), on_ray(angle, 0.15), PARAMS)
     assert_guarantees(plan)
     timing.check_bounds(plan, PARAMS)
 
 
 @pytest.mark.parametrize('x', [0.20, 0.25, -0.25])
 def test_farther_goals_get_a_longer_timing_within_the_bounds(x):
-    plan = plan_hop(standing_start(), HopGoal(np.array([x, 0.0])))
+    plan = plan_hop(standing_start(), HopGoal(np.array([x, 0.0])), PARAMS)
     assert plan.params.T > PARAMS.T
     assert_guarantees(plan)
     timing.check_bounds(plan, PARAMS)
@@ -85,7 +86,7 @@ def test_from_a_start_moving_at_0_2_m_s_the_planner_reaches_5_cm_in_any_directio
     start = moving(0.2 * np.array([math.cos(a), math.sin(a)]))
     for goal_angle in range(0, 360, 45):
         for distance in (0.0, 0.05):
-            plan = plan_hop(start, on_ray(goal_angle, distance))
+            plan = plan_hop(start, on_ray(goal_angle, distance), PARAMS)
             assert_guarantees(plan)
 
 
@@ -93,14 +94,15 @@ def test_the_issue_goals_from_0_2_m_s_backward_are_planned():
     start = moving((-0.2, 0.0))
     for x in (0.0, 0.05, 0.10):
         with pytest.raises(InfeasibleGoal):
-            plan_hop(start, HopGoal(np.array([x, 0.0])), HopParams(timing='fixed'))
-        assert_guarantees(plan_hop(start, HopGoal(np.array([x, 0.0]))))
+            plan_hop(start, HopGoal(np.array([x, 0.0])),
+                     dataclasses.replace(PARAMS, timing='fixed'))
+        assert_guarantees(plan_hop(start, HopGoal(np.array([x, 0.0])), PARAMS))
 
 
 def test_a_goal_the_given_timing_reaches_gets_the_fixed_plan_bit_for_bit():
-    fixed = HopParams(timing='fixed')
+    fixed = dataclasses.replace(PARAMS, timing='fixed')
     for scenario in varied_scenarios():
-        a = plan_hop(scenario.start, scenario.goal)
+        a = plan_hop(scenario.start, scenario.goal, PARAMS)
         b = plan_hop(scenario.start, scenario.goal, fixed)
         assert a.params == dataclasses.replace(b.params, timing='auto'), scenario.name
         for t in np.linspace(0.0, a.duration + 0.05, 97):
@@ -114,7 +116,7 @@ def test_a_goal_the_given_timing_reaches_gets_the_fixed_plan_bit_for_bit():
 
 
 def test_fixed_timing_keeps_the_reach_of_the_paper_timing():
-    fixed = HopParams(timing='fixed')
+    fixed = dataclasses.replace(PARAMS, timing='fixed')
     rest = standing_start()
     plan_hop(rest, HopGoal(np.array([0.075, 0.0])), fixed)
     for goal in (np.array([0.09, 0.0]), np.array([-0.09, 0.0]), np.array([0.0, 0.13])):
@@ -128,7 +130,7 @@ def test_fixed_timing_keeps_the_reach_of_the_paper_timing():
 def test_the_chosen_timing_is_the_shortest_of_the_family_to_its_resolution():
     goal = HopGoal(np.array([0.25, 0.0]))
     start = standing_start()
-    plan = plan_hop(start, goal)
+    plan = plan_hop(start, goal, PARAMS)
     family = [timing.timing_at(PARAMS, k / 2 ** timing.BISECTION_STEPS)
               for k in range(2 ** timing.BISECTION_STEPS + 1)]
     index = next(k for k, p in enumerate(family) if math.isclose(p.T, plan.params.T))
@@ -138,25 +140,22 @@ def test_the_chosen_timing_is_the_shortest_of_the_family_to_its_resolution():
             plan_hop(start, goal, dataclasses.replace(shorter, timing='fixed'))
 
 
-def test_a_rejected_goal_names_the_nearest_reachable_landing_point_quickly():
+def test_a_rejected_goal_names_the_nearest_reachable_landing_point():
+    """Its time (~35 ms median) is measured by benchmarks/bench_plan.py, not asserted here."""
     start = moving((-0.2, 0.0))
     goal = HopGoal(np.array([0.27, 0.0]))
-    plan_hop(start, HopGoal(np.array([0.05, 0.0])))  # warm up
-    began = time.perf_counter()
     with pytest.raises(InfeasibleGoal) as info:
-        plan_hop(start, goal)
-    elapsed = time.perf_counter() - began
+        plan_hop(start, goal, PARAMS)
     nearest = info.value.nearest_landing
     assert nearest is not None and 0.15 < nearest[0] < 0.27 and nearest[1] == 0.0
     assert 'nearest reachable landing point' in str(info.value)
-    assert_guarantees(plan_hop(start, HopGoal(np.array(nearest))))
-    assert elapsed < 0.15, elapsed  # ~30 ms measured; loose on a shared machine
+    assert_guarantees(plan_hop(start, HopGoal(np.array(nearest)), PARAMS))
     with pytest.raises(InfeasibleGoal) as info:
-        plan_hop(standing_start(), HopGoal(np.array([0.6, 0.0])))
+        plan_hop(standing_start(), HopGoal(np.array([0.6, 0.0])), PARAMS)
     assert info.value.condition == 'max_hop_distance'
     assert info.value.nearest_landing[0] == pytest.approx(PARAMS.max_hop_distance, abs=3e-3)
     with pytest.raises(InfeasibleGoal) as info:
-        plan_hop(standing_start(), HopGoal(np.zeros(2), yaw=1.2))
+        plan_hop(standing_start(), HopGoal(np.zeros(2), yaw=1.2), PARAMS)
     assert info.value.condition == 'max_yaw_change' and info.value.nearest_landing is None
 
 
@@ -200,6 +199,6 @@ def test_reach_command_with_fixed_timing_shows_the_paper_timing_reach():
 
 def test_auto_timing_needs_the_constrained_mode_and_leaves_the_others_alone():
     goal = HopGoal(np.array([0.12, 0.0]))
-    plan = plan_hop(standing_start(), goal, HopParams(zmp_mode='closed_form'))
+    plan = plan_hop(standing_start(), goal, dataclasses.replace(PARAMS, zmp_mode='closed_form'))
     assert plan.params.T == PARAMS.T
     assert FootGeometry() == plan.feet

@@ -190,7 +190,7 @@ def test_goals_in_an_unknown_frame_are_rejected_naming_the_frame(run, frame):
 
 def test_goals_beyond_reach_or_timing_are_rejected_as_infeasible_and_the_node_goes_on(run):
     for msg in (goal_msg(1.5), goal_msg(0.0, 0.0, yaw=2.5),
-                goal_msg(0.29), goal_msg(-0.3), goal_msg(0.0, 0.3)):  # beyond the legs' 0.28 m
+                goal_msg(0.09), goal_msg(-0.14), goal_msg(0.0, 0.13)):  # beyond 0.06 m
         run.send(run.goal, msg, 'hop_goal')
     step_msg = goal_msg(0.03)
     step_msg.pose.position.z = 0.2  # a 20 cm step: beyond max_ground_change

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import fields
 import os
 
@@ -38,9 +40,16 @@ def test_every_dataclass_field_is_a_parameter_with_a_description_and_unit():
             assert spec.default <= descriptor.floating_point_range[0].to_value
 
 
+#: The node's hop defaults: the dataclass's, except what ros_params.NODE_DEFAULTS sets for the
+#: shipped robot (the hops it executes in MuJoCo).
+NODE_HOP_PARAMS = dataclasses.replace(HopParams(), max_hop_distance=0.06)
+
+
 def test_defaults_build_the_dataclass_defaults():
+    assert ros_params.NODE_DEFAULTS == {'hop.max_hop_distance': 0.06}
+    assert HopParams().max_hop_distance == 0.28  # the planner's reach: the leg
     config = ros_params.config_from_values({})
-    assert config.params == HopParams() and config.feet == FootGeometry()
+    assert config.params == NODE_HOP_PARAMS and config.feet == FootGeometry()
     assert config.ik_weights == IkWeights()  # the IK's own defaults, unchanged
     assert config.settings.limit_output  # output safety is on unless switched off
     assert not ros_params.config_from_values({'limit_output': False}).settings.limit_output
@@ -81,7 +90,7 @@ def test_the_params_file_lists_every_parameter_with_a_unit_comment():
         text = stream.read()
     values = flatten(yaml.safe_load(text)['/**']['ros__parameters'])
     assert set(values) == set(ros_params.SPECS_BY_NAME)
-    assert ros_params.config_from_values(values).params == HopParams()
+    assert ros_params.config_from_values(values).params == NODE_HOP_PARAMS
     lines_by_name = {}
     group = ''
     for line in text.splitlines():
@@ -100,7 +109,7 @@ def test_the_params_file_loads_through_ros_arguments(context):
                              cli_args=['--ros-args', '--params-file', PARAMS_FILE])
     try:
         config = ros_params.declare_parameters(node)
-        assert config.params == HopParams()
+        assert config.params == NODE_HOP_PARAMS
         assert node.describe_parameter('hop.T1').description.startswith('Lift-off time')
     finally:
         node.destroy_node()

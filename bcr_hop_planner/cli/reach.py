@@ -40,6 +40,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--timing', choices=('auto', 'fixed'), default='auto',
                         help='auto: the planner chooses the timing (default); fixed: '
                              'T1 0.2, T2 0.3, T 0.5 s only')
+    parser.add_argument('--max-hop-distance', metavar='M', type=float, default=None,
+                        help="bound of the scan [m] (default: the shipped robot's leg, hip "
+                             "to sole, robot.hop_bounds; the node's hop.max_hop_distance is "
+                             'smaller: what the robot executes)')
 
 
 def parse_velocity(text: str) -> np.ndarray:
@@ -189,8 +193,13 @@ def run(args: argparse.Namespace) -> int:
     """Compute, print, plot; 0."""
     from bcr_hop_planner.planning.config import HopParams
 
+    from bcr_hop_planner.robot.hop_bounds import hop_bounds
+    from bcr_hop_planner.robot.model import default_robot
+
     velocity = parse_velocity(args.start_velocity) if args.start_velocity else None
-    params = HopParams(timing=args.timing)
+    limit = (args.max_hop_distance if args.max_hop_distance is not None
+             else round(hop_bounds(default_robot())['max_hop_distance'], 4))
+    params = HopParams(timing=args.timing, max_hop_distance=limit)
     report = reach_report(params, velocity, PLOT_DIRECTIONS if args.plot else 0)
     if args.json:
         print(json.dumps(report, indent=2))

@@ -104,7 +104,11 @@ class HopParams:
             default profile's bound on z'' + g ramps linearly from 0 to ``fz_margin`` [-],
             in (0, 1).
         max_hop_distance: Largest horizontal distance between the take-off and landing feet
-            midpoints [m], > 0.
+            midpoints [m], > 0. The default is the planner's reach for the shipped robot, its
+            leg from hip to sole (``robot.hop_bounds.hop_bounds``). The node ships 0.06 m
+            (``hop.max_hop_distance``): what the robot executes in MuJoCo (``bcr-hop sim
+            --goals``, 2026-12-21: 0.06 m lands within the sim's criteria forward and sideways,
+            0.07 m forward tilts the trunk 21 deg, 0.08 m 23.5 deg, 0.10 m 28 deg, 0.15 m falls).
         max_yaw_change: Largest change of foot yaw in one hop [rad], > 0.
         max_ground_change: Largest height difference between take-off and landing ground [m],
             >= 0.

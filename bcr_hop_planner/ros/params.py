@@ -149,6 +149,12 @@ def _attribute_docs(cls: type) -> dict[str, tuple[str, str]]:
     return out
 
 
+#: Where the node's default differs from the dataclass's: the planner reaches 0.28 m (the
+#: leg), the shipped robot executes 0.06 m in MuJoCo (HopParams.max_hop_distance); the node
+#: must not accept a goal that makes the robot fall.
+NODE_DEFAULTS = {'hop.max_hop_distance': 0.06}
+
+
 def _dataclass_specs(cls: type, prefix: str,
                      ranges: Mapping[str, tuple[float, float]] = _RANGES,
                      read_only: bool = False) -> list[ParamSpec]:
@@ -158,7 +164,7 @@ def _dataclass_specs(cls: type, prefix: str,
     for item in fields(cls):
         unit, description = docs.get(item.name, ('-', item.name.replace('_', ' ')))
         low, high = ranges.get(item.name, (None, None))
-        default = getattr(defaults, item.name)
+        default = NODE_DEFAULTS.get(prefix + item.name, getattr(defaults, item.name))
         if isinstance(default, tuple):
             default = [float(value) for value in default]
         specs.append(ParamSpec(prefix + item.name, default, unit, description, low, high,

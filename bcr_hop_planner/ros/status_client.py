@@ -9,6 +9,7 @@ left out.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 import time
 from typing import Any, Optional
 
@@ -21,8 +22,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from bcr_hop_planner.ros import messages as ros_messages
 
 PLANNER_KEYS = ('mode', 'phase', 'hops_completed', 'queue_length', 'last_rejection')
-# Without --node: listen this long after the first planner for the others [s]. Not the ROS
-# graph: a planner heard on /diagnostics may not be in it yet (discovery is asynchronous).
+# Without --node: listen until no new planner was heard for this long [s], and while the ROS
+# graph shows more /diagnostics publishers than planners heard (up to the timeout; discovery
+# is asynchronous, so neither alone is enough on a loaded machine).
 GATHER_S = 1.0
 LEVEL_NAMES = {value: name for name, value in ros_messages.DIAGNOSTIC_LEVELS.items()}
 
@@ -78,7 +80,9 @@ def read_statuses(node_name: Optional[str] = None, timeout_s: float = 5.0,
 
     Args:
         node_name: Fully qualified name of the planner to read (the call returns as soon as
-            it is heard); None: every planner heard within ``gather_s`` of the first one.
+            it is heard); None: every planner heard until none new came for ``gather_s`` and
+            no more ``/diagnostics`` publishers are in the graph than planners heard (or the
+            timeout).
         timeout_s: Give up when no planner (or not ``node_name``) is heard within this [s].
         gather_s: See ``node_name`` [s].
 
@@ -103,14 +107,20 @@ def read_statuses(node_name: Optional[str] = None, timeout_s: float = 5.0,
         node.create_subscription(DiagnosticArray, '/diagnostics', take, QoSProfile(
             depth=100, reliability=ReliabilityPolicy.RELIABLE))
         deadline = time.monotonic() + timeout_s
-        gather_end: Optional[float] = None
-        while time.monotonic() < (deadline if gather_end is None else gather_end):
+        heard = 0
+        quiet_since = math.inf
+        while time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
             if node_name is not None:
                 if node_name in latest:
                     break
-            elif latest and gather_end is None:
-                gather_end = time.monotonic() + gather_s
+                continue
+            now = time.monotonic()
+            if len(latest) != heard:
+                heard, quiet_since = len(latest), now
+            if heard and now - quiet_since >= gather_s \
+                    and node.count_publishers('/diagnostics') <= heard:
+                break
         wanted = sorted(latest) if node_name is None else [n for n in latest if n == node_name]
         return StatusReading([latest[name] for name in wanted], sorted(latest))
     finally:
