@@ -91,13 +91,24 @@ def test_every_python_block_runs_as_written(path, line, needs_node, code, tmp_pa
              str(ROOT / 'config' / 'planner.yaml')],
             cwd=tmp_path, env=environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True)
+    block = subprocess.Popen([sys.executable, '-c', code], cwd=tmp_path, env=environment(),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        result = subprocess.run([sys.executable, '-c', code], cwd=tmp_path, env=environment(),
-                                capture_output=True, text=True, timeout=180)
+        deadline = time.monotonic() + 180.0
+        while block.poll() is None and time.monotonic() < deadline:
+            if node is not None and node.poll() is not None:  # the node died: fail at once
+                block.kill()
+                block.communicate()
+                pytest.fail(f'{path.name}:{line}: planner_node exited with {node.returncode} '
+                            f'while the block ran:\n{node.stdout.read()[-3000:]}')
+            time.sleep(0.1)
+        if block.poll() is None:
+            block.kill()
+        _, stderr = block.communicate()
     finally:
         if node is not None:
             stop_process(node)
-    assert result.returncode == 0, (f'{path.name}:{line} fails:\n{result.stderr[-3000:]}')
+    assert block.returncode == 0, (f'{path.name}:{line} fails:\n{stderr[-3000:]}')
 
 
 def test_the_ros_blocks_are_marked_and_the_others_need_no_node():
