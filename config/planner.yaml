@@ -39,7 +39,7 @@
       lift_height: 0.02  # [m] Foot lift height hK during flight, above the higher ground, >= 0
       gravity: 9.8  # [m/s^2] Gravity acceleration g, > 0
       zmp_margin: 0.005  # [m] Distance the planned ZMP keeps inside the support polygon, >= 0
-      fz_margin: 5.0  # [m/s^2] Minimum of z'' + g away from lift-off and landing in the default vertical profile, >= 0
+      fz_margin: 0.5  # [m/s^2] Minimum of z'' + g away from lift-off and landing in the default vertical profile, >= 0
       vertical_mode: 'default'  # [-] 'default' (never pulls on the ground) or 'paper' (the quartic) (default | paper)
       zmp_mode: 'constrained'  # [-] 'constrained' (QP with the ZMP inside the support polygon, OSQP) or 'closed_form' (eq. 20 as printed) (constrained | closed_form)
       landing_correction: true  # [-] Iterate the plan so that the re-integrated COM ends on the goal

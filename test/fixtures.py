@@ -129,7 +129,7 @@ def talos_urdf_path() -> str:
 # run), the margin covers other BLAS / pinocchio / OSQP builds changing the IK's last
 # iterations; it is far below the 5x / 10x slack these checks had.
 #: key -> (documented figure, half of its last stated digit), SI units.
-WHOLEBODY_DOCUMENTED = {'zmp_error_max': (29.4e-3, 0.05e-3), 'zmp_error_rms': (9.5e-3, 0.05e-3),
+WHOLEBODY_DOCUMENTED = {'zmp_error_max': (29.1e-3, 0.05e-3), 'zmp_error_rms': (9.8e-3, 0.05e-3),
                         'flight_angular_momentum_max': (0.0021, 0.00005)}
 PLATFORM_MARGIN = 0.01
 

@@ -319,7 +319,7 @@ def test_malformed_robot_descriptions_are_rejected_and_the_model_kept(run):
 # ------------------------------------------------------------------ unreachable IK targets
 # COM heights the legs cannot reach; with the paper's fixed timing and a small vertical-force
 # margin the planner takes them (with hop.timing 'auto' it refuses them: above max_com_height;
-# with fz_margin 5 m/s^2 no vertical profile fits), so the IK is asked for them.
+# with a larger fz_margin no vertical profile fits), so the IK is asked for them.
 UNREACHABLE = [Parameter('hop.z1', value=0.45), Parameter('hop.z2', value=0.45),
                Parameter('hop.zT', value=0.45), Parameter('hop.timing', value='fixed'),
                Parameter('hop.fz_margin', value=0.5)]

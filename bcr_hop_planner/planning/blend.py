@@ -107,6 +107,19 @@ def blended_sample(sample: PlanSample, blend: ReferenceBlend, ground_z: float,
                    com_acceleration_in_world=acceleration, zmp_in_world=zmp)
 
 
+def blended_zmp(com: tuple, blend: ReferenceBlend, t: float, ground_z: float,
+                gravity: float) -> np.ndarray:
+    """The (x, y) ZMP that :func:`blended_sample` gives, from the plan's COM ``(p, v, a)``.
+
+    Without building the samples: the blend's ZMP check evaluates it on 20 instants per try.
+    """
+    e, _, dde = blend.offset(t)
+    position = np.asarray(com[0], dtype=float) + e
+    acceleration = np.asarray(com[2], dtype=float) + dde
+    w2 = (acceleration[2] + gravity) / max(position[2] - ground_z, 1e-9)
+    return position[:2] - acceleration[:2] / w2 if w2 > 0.0 else position[:2]
+
+
 #: Lengthening factors of ``HopParams.reference_blend`` tried until the blended ZMP stays
 #: inside the take-off soles (each capped at T1), and the instants checked per try.
 BLEND_STRETCHES = (1.0, 1.5, 2.0, 3.0)
@@ -153,4 +166,4 @@ def fit_reference_blend(reference: ComState, position: np.ndarray, velocity: np.
 
 
 __all__ = ['BLEND_CHECKS', 'BLEND_STRETCHES', 'ReferenceBlend', 'blended_sample',
-           'fit_reference_blend']
+           'blended_zmp', 'fit_reference_blend']

@@ -153,7 +153,7 @@ class HopParams:
     lift_height: float = 0.02
     gravity: float = 9.8
     zmp_margin: float = 0.005
-    fz_margin: float = 5.0
+    fz_margin: float = 0.5
     vertical_mode: str = 'default'
     zmp_mode: str = 'constrained'
     landing_correction: bool = True

@@ -44,7 +44,8 @@ import numpy as np
 
 from bcr_hop_planner.planning.config import ComState, FootGeometry, FootPose, HopGoal, HopParams
 from bcr_hop_planner.planning.config import StartState
-from bcr_hop_planner.planning.blend import blended_sample, fit_reference_blend, ReferenceBlend
+from bcr_hop_planner.planning.blend import blended_sample, blended_zmp, fit_reference_blend
+from bcr_hop_planner.planning.blend import ReferenceBlend
 from bcr_hop_planner.exceptions import ConfigError, InfeasibleGoal
 from bcr_hop_planner.planning.feet import support_polygon, swing_pose, wrap_angle, blend
 from bcr_hop_planner.planning.horizontal import BcrSystem, bcr_system, polygon_halfplanes
@@ -380,8 +381,8 @@ def _attach_blend(plan: HopPlan, reference: ComState) -> None:
         pos, vel, _ = plan._com(0.0)
         plan.reference_blend = fit_reference_blend(
             reference, np.array(pos), np.array(vel), params, plan._polygon_takeoff,
-            lambda blend, t: blended_sample(plan.sample(t), blend, plan.vertical.ground_takeoff,
-                                            params.gravity).zmp_in_world)
+            lambda blend, t: blended_zmp(plan._com(t), blend, t, plan.vertical.ground_takeoff,
+                                         params.gravity))
 
 
 def _plan_checked(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
