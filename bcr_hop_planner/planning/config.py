@@ -107,8 +107,9 @@ class HopParams:
             midpoints [m], > 0. The default is the planner's reach for the shipped robot, its
             leg from hip to sole (``robot.hop_bounds.hop_bounds``). The node ships 0.06 m
             (``hop.max_hop_distance``): what the robot executes in MuJoCo (``bcr-hop sim
-            --goals``, 2026-12-21: 0.06 m lands within the sim's criteria forward and sideways,
-            0.07 m forward tilts the trunk 21 deg, 0.08 m 23.5 deg, 0.10 m 28 deg, 0.15 m falls).
+            --goals``, 2026-12-21: 0.06 m lands within the sim's criteria forward and sideways;
+            with max_hop_distance 0.28 and fz_margin 5, 0.07 m forward tilted the trunk
+            21 deg, 0.08 m 23.5 deg, 0.10 m 28 deg, and 0.15 m fell).
         max_yaw_change: Largest change of foot yaw in one hop [rad], > 0.
         max_ground_change: Largest height difference between take-off and landing ground [m],
             >= 0.
