@@ -32,7 +32,6 @@ REPORT_ROWS = (
 )
 
 
-
 def _cell(value: Any, scale: float) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return '-inf' if isinstance(value, float) and value < 0 else 'n/a'

@@ -31,7 +31,7 @@ the step: one tick of Fz = -2.7 m g and 20 ms of ZMP outside the soles per hop b
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
 from typing import Optional
 
@@ -40,7 +40,6 @@ import numpy as np
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.planning.config import as_vector, ComState, HopParams
 from bcr_hop_planner.planning.horizontal import polygon_halfplanes
-from bcr_hop_planner.planning.sample import PlanSample
 
 
 @dataclass(frozen=True)
@@ -83,41 +82,28 @@ class ReferenceBlend:
                 2.0 * velocity * d_sigma + poly * dd_sigma)
 
 
-def blended_sample(sample: PlanSample, blend: ReferenceBlend, ground_z: float,
-                   gravity: float) -> PlanSample:
-    """``sample`` with the blend's offset added to its COM, and its ZMP made consistent.
+def blend_com(com: tuple, blend: ReferenceBlend, t: float, ground_z: float,
+              gravity: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, Optional[np.ndarray]]:
+    """The plan's COM ``(p, v, a)`` at ``t`` with the blend's offset added, and its ZMP.
 
     Args:
-        sample: A support-phase sample of the plan at ``sample.t``.
+        com: The plan's COM position [m], velocity [m/s], acceleration [m/s^2] at ``t``.
         blend: The offset to add.
+        t: Time since the hop start [s].
         ground_z: Ground height under the support [m].
         gravity: g [m/s^2].
+
+    Returns:
+        ``(position, velocity, acceleration, zmp_xy)``; ``zmp_xy`` from the plan's relation
+        ``a_xy = w^2 (c_xy - zmp_xy)``, or None where ``w^2 <= 0`` (no vertical force).
     """
-    e, de, dde = blend.offset(sample.t)
-    position = sample.com_position_in_world + e
-    velocity = sample.com_velocity_in_world + de
-    acceleration = sample.com_acceleration_in_world + dde
-    zmp = sample.zmp_in_world
-    if zmp is not None:
-        w2 = (acceleration[2] + gravity) / max(position[2] - ground_z, 1e-9)
-        if w2 > 0.0:
-            zmp = np.array([position[0] - acceleration[0] / w2,
-                            position[1] - acceleration[1] / w2, zmp[2]])
-    return replace(sample, com_position_in_world=position, com_velocity_in_world=velocity,
-                   com_acceleration_in_world=acceleration, zmp_in_world=zmp)
-
-
-def blended_zmp(com: tuple, blend: ReferenceBlend, t: float, ground_z: float,
-                gravity: float) -> np.ndarray:
-    """The (x, y) ZMP that :func:`blended_sample` gives, from the plan's COM ``(p, v, a)``.
-
-    Without building the samples: the blend's ZMP check evaluates it on 20 instants per try.
-    """
-    e, _, dde = blend.offset(t)
+    e, de, dde = blend.offset(t)
     position = np.asarray(com[0], dtype=float) + e
+    velocity = np.asarray(com[1], dtype=float) + de
     acceleration = np.asarray(com[2], dtype=float) + dde
     w2 = (acceleration[2] + gravity) / max(position[2] - ground_z, 1e-9)
-    return position[:2] - acceleration[:2] / w2 if w2 > 0.0 else position[:2]
+    zmp_xy = position[:2] - acceleration[:2] / w2 if w2 > 0.0 else None
+    return position, velocity, acceleration, zmp_xy
 
 
 #: Lengthening factors of ``HopParams.reference_blend`` tried until the blended ZMP stays
@@ -138,7 +124,7 @@ def fit_reference_blend(reference: ComState, position: np.ndarray, velocity: np.
         velocity: The plan's COM velocity at t = 0 [m/s].
         params: The hop's parameters (``reference_blend``, ``T1``).
         polygon: The take-off support polygon (CCW, (N, 2)) [m].
-        zmp_of: ``zmp_of(blend, t)``: the blended sample's ZMP at ``t`` [m].
+        zmp_of: ``zmp_of(blend, t)``: the blended sample's ZMP (x, y) at ``t`` [m].
 
     Returns:
         None when the offset is zero, ``params.reference_blend`` is 0, or the offset is
@@ -165,5 +151,5 @@ def fit_reference_blend(reference: ComState, position: np.ndarray, velocity: np.
     return blend
 
 
-__all__ = ['BLEND_CHECKS', 'BLEND_STRETCHES', 'ReferenceBlend', 'blended_sample',
-           'blended_zmp', 'fit_reference_blend']
+__all__ = ['BLEND_CHECKS', 'BLEND_STRETCHES', 'ReferenceBlend', 'blend_com',
+           'fit_reference_blend']

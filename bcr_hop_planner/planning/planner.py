@@ -44,15 +44,14 @@ import numpy as np
 
 from bcr_hop_planner.planning.config import ComState, FootGeometry, FootPose, HopGoal, HopParams
 from bcr_hop_planner.planning.config import StartState
-from bcr_hop_planner.planning.blend import blended_sample, blended_zmp, fit_reference_blend
-from bcr_hop_planner.planning.blend import ReferenceBlend
+from bcr_hop_planner.planning.blend import blend_com, fit_reference_blend, ReferenceBlend
 from bcr_hop_planner.exceptions import ConfigError, InfeasibleGoal
 from bcr_hop_planner.planning.feet import support_polygon, swing_pose, wrap_angle, blend
 from bcr_hop_planner.planning.horizontal import BcrSystem, bcr_system, polygon_halfplanes
 from bcr_hop_planner.planning.horizontal import correct_constrained, relax_constrained
 from bcr_hop_planner.planning.report import PlanReport
 from bcr_hop_planner.planning.rkg import gill_prefix_maps
-from bcr_hop_planner.planning.sample import PlanSample, sole_transform
+from bcr_hop_planner.planning.sample import PlanSample, sample_time, sole_transform
 from bcr_hop_planner.planning.sample import standing_sample  # noqa: F401 (planner API)
 from bcr_hop_planner.planning.targets import correct_free_targets, free_target_maps
 from bcr_hop_planner.planning.timing import plan_timed
@@ -254,12 +253,7 @@ class HopPlan:
         Raises:
             ConfigError: t is negative, NaN or not a number.
         """
-        try:
-            t = float(t)
-        except (TypeError, ValueError) as exn:
-            raise ConfigError(f'sample time must be a number, got t={t!r}') from exn
-        if not t >= 0.0 or t == math.inf:
-            raise ConfigError(f'sample time must be finite and >= 0 s, got t={t}')
+        t = sample_time(t)
         p = self.params
         if t > p.T:
             parts = self._settled
@@ -279,11 +273,11 @@ class HopPlan:
             zmp = np.array([zx, zy, self.vertical.ground_takeoff])
             polygon = self._polygon_takeoff
             contact = True
-            if blend_now:
-                return blended_sample(
-                    PlanSample(t, phase, np.array(pos), np.array(vel), np.array(acc), zmp, left,
-                               right, contact, contact, yaw, w_w0, w_a, polygon),
-                    self.reference_blend, self.vertical.ground_takeoff, p.gravity)
+            if blend_now:  # the offset to the old reference, and the ZMP of the blended COM
+                pos, vel, acc, zmp_xy = blend_com((pos, vel, acc), self.reference_blend, t,
+                                                  self.vertical.ground_takeoff, p.gravity)
+                if zmp_xy is not None:
+                    zmp = np.array([zmp_xy[0], zmp_xy[1], self.vertical.ground_takeoff])
         elif t < p.T2:
             phase = 'flight'
             lp, ly = swing_pose(self.start.left_foot, self.end_feet[0], t, p.T1, p.T2,
@@ -379,10 +373,13 @@ def _attach_blend(plan: HopPlan, reference: ComState) -> None:
     params = plan.params  # the plan's own timing (auto timing may have chosen it)
     with np.errstate(over='raise', divide='raise', invalid='raise', under='ignore'):
         pos, vel, _ = plan._com(0.0)
+        def zmp_of(blend: ReferenceBlend, t: float) -> np.ndarray:
+            c, _, _, zmp_xy = blend_com(plan._com(t), blend, t, plan.vertical.ground_takeoff,
+                                        params.gravity)
+            return c[:2] if zmp_xy is None else zmp_xy
+
         plan.reference_blend = fit_reference_blend(
-            reference, np.array(pos), np.array(vel), params, plan._polygon_takeoff,
-            lambda blend, t: blended_zmp(plan._com(t), blend, t, plan.vertical.ground_takeoff,
-                                         params.gravity))
+            reference, np.array(pos), np.array(vel), params, plan._polygon_takeoff, zmp_of)
 
 
 def _plan_checked(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,

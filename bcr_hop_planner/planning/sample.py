@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -78,6 +78,21 @@ class PlanSample:
                 object.__setattr__(self, name, value)
 
 
+def sample_time(t: Any) -> float:
+    """``t`` as a float time of a sample [s].
+
+    Raises:
+        ConfigError: t is not a number, NaN, infinite or negative.
+    """
+    try:
+        t = float(t)
+    except (TypeError, ValueError) as exn:
+        raise ConfigError(f'sample time must be a number, got t={t!r}') from exn
+    if not t >= 0.0 or t == math.inf:
+        raise ConfigError(f'sample time must be finite and >= 0 s, got t={t}')
+    return t
+
+
 def standing_sample(start: StartState, t: float = 0.0,
                     feet: FootGeometry = FootGeometry()) -> PlanSample:
     """Return an idle hold sample: COM held at its start position at rest, ZMP under it.
@@ -90,12 +105,7 @@ def standing_sample(start: StartState, t: float = 0.0,
     Raises:
         ConfigError: t is negative or not finite.
     """
-    try:
-        t = float(t)
-    except (TypeError, ValueError) as exn:
-        raise ConfigError(f'sample time must be a number, got t={t!r}') from exn
-    if not t >= 0.0 or t == math.inf:
-        raise ConfigError(f'sample time must be finite and >= 0 s, got t={t}')
+    t = sample_time(t)
     pos = start.com.position_in_world
     left, right = start.left_foot, start.right_foot
     return PlanSample(
