@@ -197,7 +197,7 @@ class HopSequencer:
         try:
             start, source = self.planning_start(t, estimate)
         except ConfigError as exn:  # e.g. the estimate is below the ground
-            start = self.reference if plan is None else plan.end_start_state
+            start = self.boundary_state
             source = 'reference'
             errors.append(f'COM estimate unusable, planned from the reference state: {exn}')
         params = self.params
@@ -206,7 +206,7 @@ class HopSequencer:
         # there and join the plan from the estimate (HopParams.reference_blend).
         reference = None
         if source == 'estimate':
-            reference = (self.reference if plan is None else plan.end_start_state).com
+            reference = self.boundary_state.com
         from bcr_hop_planner.planning.planner import plan_hop
 
         def job() -> tuple[Any, Optional[BaseException], float]:
@@ -225,6 +225,11 @@ class HopSequencer:
         self.next = NextHop(goal, source, None if plan is not None else t + ahead, future,
                             next(self._serials), (start, goal, params, feet, reference))
 
+    @property
+    def boundary_state(self) -> StartState:
+        """Where the reference is at the next hop's start: the hop in flight's end, or idle."""
+        return self.reference if self.plan is None else self.plan.end_start_state
+
     def planning_start(self, t: float, estimate: Optional[ComState]) -> tuple[StartState, str]:
         """Start state of a hop launched at ``t`` [s] and its source (see the module docstring).
 
@@ -232,7 +237,7 @@ class HopSequencer:
             ConfigError: The estimate gives no valid start state (e.g. below the ground).
         """
         plan = self.plan
-        reference = self.reference if plan is None else plan.end_start_state
+        reference = self.boundary_state
         if estimate is None:
             return reference, 'reference'
         position = estimate.position_in_world
