@@ -26,6 +26,10 @@ PLANNER_KEYS = ('mode', 'phase', 'hops_completed', 'queue_length', 'last_rejecti
 # graph shows more /diagnostics publishers than planners heard (up to the timeout; discovery
 # is asynchronous, so neither alone is enough on a loaded machine).
 GATHER_S = 1.0
+# Without --node: listen at least this long [s]. A fresh process discovers the others one by
+# one; on a loaded 2-core machine a second planner was not yet discovered when the first had
+# been quiet for GATHER_S (a CI run heard one of two robots).
+DISCOVERY_S = 2.5
 LEVEL_NAMES = {value: name for name, value in ros_messages.DIAGNOSTIC_LEVELS.items()}
 
 
@@ -80,7 +84,8 @@ def read_statuses(node_name: Optional[str] = None, timeout_s: float = 5.0,
 
     Args:
         node_name: Fully qualified name of the planner to read (the call returns as soon as
-            it is heard); None: every planner heard until none new came for ``gather_s`` and
+            it is heard); None: every planner heard, listening at least ``DISCOVERY_S`` and
+            until none new came for ``gather_s`` and
             no more ``/diagnostics`` publishers are in the graph than planners heard (or the
             timeout).
         timeout_s: Give up when no planner (or not ``node_name``) is heard within this [s].
@@ -106,7 +111,8 @@ def read_statuses(node_name: Optional[str] = None, timeout_s: float = 5.0,
     try:
         node.create_subscription(DiagnosticArray, '/diagnostics', take, QoSProfile(
             depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        deadline = time.monotonic() + timeout_s
+        began = time.monotonic()
+        deadline = began + timeout_s
         heard = 0
         quiet_since = math.inf
         while time.monotonic() < deadline:
@@ -118,7 +124,7 @@ def read_statuses(node_name: Optional[str] = None, timeout_s: float = 5.0,
             now = time.monotonic()
             if len(latest) != heard:
                 heard, quiet_since = len(latest), now
-            if heard and now - quiet_since >= gather_s \
+            if heard and now - quiet_since >= gather_s and now - began >= DISCOVERY_S \
                     and node.count_publishers('/diagnostics') <= heard:
                 break
         wanted = sorted(latest) if node_name is None else [n for n in latest if n == node_name]
