@@ -82,7 +82,9 @@ SR_REFERENCE_TOLERANCE = 1e-8
 
 def test_the_sr_method_is_the_solver_before_qp():
     reference = np.load(os.path.join(ROOT, 'test', 'data', 'ik_sr_reference.npz'))
-    now = reference_configurations(IkWeights(method='sr'))
+    # The reference was recorded with the trunk / momentum multipliers of that time.
+    now = reference_configurations(IkWeights(method='sr', trunk_attitude=0.03,
+                                             angular_momentum=3.0))
     assert set(now) == set(reference.files)
     for name, configurations in now.items():
         assert configurations.shape == reference[name].shape, name

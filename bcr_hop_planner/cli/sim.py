@@ -67,9 +67,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='call the planner and the IK directly instead of the ROS node')
     parser.add_argument('--timeout', type=float, default=120.0,
                         help='ROS mode: wall-clock budget for the whole run [s]')
-    parser.add_argument('--ik-weights', choices=('sim', 'default'), default='sim',
-                        help="IK weights: 'sim' (slow trunk recovery, the default here) or "
-                             "the IK's own defaults")
     parser.add_argument('--clock-step', type=int, default=5,
                         help='ROS mode: control ticks per /clock step (1: per-tick lockstep)')
     parser.add_argument('--contact', action='store_true',
@@ -167,16 +164,12 @@ def run(args: argparse.Namespace) -> int:
     wall_start = time.perf_counter()   # wall time only to report the real-time factor
     if args.no_ros:
         from bcr_hop_planner.sim.closed_loop import run_closed_loop
-        from bcr_hop_planner.robot.ik import IkWeights
-        weights = IkWeights() if args.ik_weights == 'default' else None
-        result = run_closed_loop(goals, pushes=pushes, frame_rate_hz=frame_rate,
-                                 ik_weights=weights)
+        result = run_closed_loop(goals, pushes=pushes, frame_rate_hz=frame_rate)
         mode = 'in-process planner + IK (--no-ros)'
     else:
         from bcr_hop_planner.ros.sim_driver import run_ros_sim
         result = run_ros_sim(goals, pushes=pushes, frame_rate_hz=frame_rate,
                              timeout=args.timeout, clock_step_ticks=args.clock_step,
-                             node_ik_weights='node' if args.ik_weights == 'default' else 'sim',
                              contact_sensing=args.contact)
         mode = 'ROS planner node (sim-time lockstep on /clock)'
     wall = time.perf_counter() - wall_start

@@ -21,10 +21,9 @@ tangent space with the floating base included, warm-started from the previous ti
 same weighted least squares with each joint's displacement over the tick boxed by its position
 limit (approached with a braking velocity), its velocity limit and an acceleration limit around
 the previous tick's velocity (:mod:`bcr_hop_planner.robot.limits`), solved exactly by an active
-set, so that the motion the IK outputs is one the joints can follow. ``'sr'``: the paper's plain
-SR-inverse; joints that would cross a position limit are clamped to it and the tasks are
-re-solved with the others. A tick stops as soon as the COM and soles are within tolerance and
-the weighted soft tasks (trunk, angular momentum) are met or no longer improving.
+set, with a motion cost on the upper-body joints; ``'sr'``: the paper's plain SR-inverse,
+joints that would cross a position limit clamped and the tasks re-solved with the others. A
+tick stops once the COM and soles are within tolerance and the soft tasks are met or settled.
 """
 
 from __future__ import annotations
@@ -37,6 +36,7 @@ import pinocchio as pin
 
 from bcr_hop_planner.exceptions import IkError, ModelError
 from bcr_hop_planner.robot.limits import (solve_box_least_squares, tick_displacement_bounds,
+                                         upper_body_joints,
                                           VelocityMemory)
 from bcr_hop_planner.robot.model import RobotModel
 from bcr_hop_planner.planning.config import StartState
@@ -91,13 +91,9 @@ class IkWeights:
         limit_passes: Clamp-and-re-solve passes for the joint limits, >= 0.
         velocity_limits: Also bound each joint's motion in a tick by its URDF velocity limit
             times ``dt`` (clamped and re-solved like the position limits), so that the IK
-            itself never asks for more. Off by default: then ``safety.OutputLimiter`` scales
-            down what exceeds them, all joints alike. Measured on the demo hops at 500 Hz:
-            on, the published COM stays within 0.02 mm of the plan (off: lags up to 8 mm
-            after landings) and the soles within 0.27 mm (off: 2.2 mm), but the clamped
-            joints cost the soft angular-momentum task: flight |L| up to 0.19 kg m^2/s on
-            the turning hop (off: 0.0035), which a real robot in flight cannot follow.
-            Only used by ``method='sr'``.
+            itself never asks for more (off: ``safety.OutputLimiter`` scales down what
+            exceeds them). On, the clamped joints cost the angular-momentum task (flight |L|
+            0.19 kg m^2/s on the turning hop, docs/ik.md). Only used by ``method='sr'``.
         method: ``'qp'``: joint position, velocity and acceleration bounds inside every
             step (box-constrained least squares); ``'sr'``: the paper's SR-inverse with the
             clamp-and-re-solve position limits above (the solver before ``'qp'``) [-].
@@ -110,18 +106,24 @@ class IkWeights:
         braking_fraction: ``'qp'``: the deceleration with which a joint may approach a
             position limit, as a fraction of ``acceleration_limit``, in (0, 1] [-].
         active_set_passes: ``'qp'``: active-set passes of each box-constrained step, >= 1.
+        upper_body_motion_cost: ``'qp'``: weight of ``|dq_j - z_j|^2`` for the joints outside
+            the leg chains (arms, head, waist; ``limits.upper_body_joints``), z the posture
+            step [-], >= 0. With 0 the momentum task swings the arms as momentum wheels into
+            their limits (demo: 2,900 rad/s^2 p99, 2.3x the URDF efforts); with it the trunk
+            takes the momentum (docs/ik.md, "Upper-body motion cost").
 
     The COM and soles get 10: they must be met to 1e-6 whatever the soft tasks ask. The
-    trunk / angular-momentum multipliers (0.03, 3) balance eq. 24 against eq. 25: a trunk
-    rotation of 1 rad changes ``J_A dtheta / (m l^2)`` by only ~(rho/l)^2 ~ 0.03 (rho: radius of
-    gyration), so with (1, 1) the trunk task overrides the momentum task until w_W0 < 0.03 and
-    L jumps at lift-off and landing (see docs/ik.md for the sweep).
+    trunk / angular-momentum multipliers (0.01, 10) let the momentum task win over eq. 24: a
+    trunk rotation of 1 rad changes ``J_A dtheta / (m l^2)`` by only ~(rho/l)^2 ~ 0.03 (rho:
+    radius of gyration). (0.03, 3) tracks the plan's ZMP more closely on the paper example
+    (docs/ik.md) but snaps the trunk back after landing; in MuJoCo the 0.02 m backward hop then
+    tilts 23 deg (fails), 16 deg with (0.01, 10) (docs/sim.md).
     """
 
     com: float = 10.0
     feet: float = 10.0
-    trunk_attitude: float = 0.03
-    angular_momentum: float = 3.0
+    trunk_attitude: float = 0.01
+    angular_momentum: float = 10.0
     posture: float = 0.01
     damping: float = 1e-6
     max_iterations: int = 4
@@ -136,10 +138,12 @@ class IkWeights:
     acceleration_limit: float = 5000.0
     braking_fraction: float = 0.5
     active_set_passes: int = 12
+    upper_body_motion_cost: float = 3e-4
 
     def __post_init__(self) -> None:
         """Validate: finite, non-negative weights; positive damping and tolerances."""
-        for name in ('com', 'feet', 'trunk_attitude', 'angular_momentum', 'posture'):
+        for name in ('com', 'feet', 'trunk_attitude', 'angular_momentum', 'posture',
+                     'upper_body_motion_cost'):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0.0:
                 raise IkError(f'IK weight {name} must be finite and >= 0, got {name}={value}')
@@ -247,6 +251,10 @@ class WeightedIk:
         self._rhs = np.zeros((nv, 2))
         self._posture_step = np.zeros(nv)
         self._velocity_memory = VelocityMemory(len(joint_v))
+        # 'qp': damping plus the motion cost of the upper-body joints, per tangent index.
+        self._regularization = np.full(nv, weights.damping)
+        if weights.method == 'qp':
+            self._regularization[upper_body_joints(robot)] += weights.upper_body_motion_cost
 
     # ---- task errors and Jacobians (exposed for tests and the benchmark) -------------------
     def task_errors(self, q: np.ndarray, sample: PlanSample,
@@ -454,7 +462,8 @@ class WeightedIk:
             np.multiply(raw, self._row_scale_column, out=jac)
             hessian = self._hessian
             np.matmul(jac.T, jac, out=hessian)
-            hessian.flat[::self.robot.nv + 1] += w.damping
+            # Damping k (and, 'qp', the upper-body motion cost) on the diagonal.
+            hessian.flat[::self.robot.nv + 1] += self._regularization
             # Column 0: the SR-inverse step J# e. Column 1: J# J z for the posture step z, so
             # that z - J# J z is z projected onto the (damped) null space of the weighted tasks.
             # Posture only on the first step of a tick: later steps are pure Newton-Raphson.
@@ -463,14 +472,14 @@ class WeightedIk:
             posture_step[joint_v] = posture_gain * (self._posture - q[joint_q])
             np.matmul(jac.T, werr, out=self._rhs[:, 0])
             np.matmul(hessian, posture_step, out=self._rhs[:, 1])
-            self._rhs[:, 1] -= w.damping * posture_step
+            self._rhs[:, 1] -= self._regularization * posture_step
             try:
                 solution = _solve_spd(hessian, self._rhs)
                 step = solution[:, 0] + posture_step - solution[:, 1]
                 if qp:  # the same objective, H step = J^T e + k z, inside this tick's box
                     joints = q[joint_q]
                     step = solve_box_least_squares(
-                        hessian, self._rhs[:, 0] + w.damping * posture_step, joint_v,
+                        hessian, self._rhs[:, 0] + self._regularization * posture_step, joint_v,
                         self._lower - joints, self._upper - joints, step, w.active_set_passes)
                 else:
                     step = self._bounded_step(q, step)

@@ -26,10 +26,14 @@ variables that leave their box, release the clamped ones whose gradient points i
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bcr_hop_planner.exceptions import IkError
+
+if TYPE_CHECKING:
+    from bcr_hop_planner.robot.model import RobotModel
 
 #: Relative shrink of the velocity bound, so that the output limiter (which compares with the
 #: URDF limit) never sees a round-off excess.
@@ -201,3 +205,18 @@ class VelocityMemory:
             raise IkError(f'joint_velocity_prev must have {self._n_joints} finite entries, got '
                           f'{velocity.tolist()}')
         return velocity
+
+
+def upper_body_joints(robot: RobotModel) -> np.ndarray:
+    """Return the tangent indices of the joints outside both leg chains (root to each sole).
+
+    The leg chains are the joints that support the sole frames' parent joints, so the result
+    is the arms, head and waist of any humanoid whatever their names (the floating base is
+    never included).
+    """
+    model = robot.model
+    legs: set[int] = set()
+    for frame_id in (robot.left_sole_frame_id, robot.right_sole_frame_id):
+        legs.update(int(j) for j in model.supports[model.frames[frame_id].parentJoint])
+    return np.array([int(model.joints[j].idx_v) for j in range(1, model.njoints)
+                     if j not in legs and model.joints[j].nv == 1], dtype=int)

@@ -34,9 +34,11 @@ import numpy as np
 from bcr_hop_planner.planning.config import FootGeometry, HopGoal
 from bcr_hop_planner.exceptions import BcrError
 from bcr_hop_planner.ros.replay import ros_domain_id
-from bcr_hop_planner.sim.closed_loop import ClosedLoopSim, PushSpec, SimResult, \
-    sim_ik_weights
+from bcr_hop_planner.sim.closed_loop import ClosedLoopSim, PushSpec, SimResult
 from bcr_hop_planner.sim.mujoco_model import SimConfig
+
+#: The IkWeights fields that an ``IkWeights`` given to :func:`run_ros_sim` passes to the node.
+_PASSED_IK_WEIGHTS = ('trunk_attitude', 'angular_momentum', 'upper_body_motion_cost')
 
 T0_NS = 1_000_000_000     # sim time of tick 0 [ns] (a zero stamp would mean "now")
 NS_PER_S = 1_000_000_000
@@ -207,7 +209,7 @@ class _Driver:
 def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootGeometry(),
                 sim_config: SimConfig = SimConfig(), pushes: Sequence[PushSpec] = (),
                 settle_time: float = 0.3, frame_rate_hz: float = 0.0, on_frame=None,
-                timeout: float = 120.0, node_ik_weights='sim',
+                timeout: float = 120.0, node_ik_weights='node',
                 message_timeout: float = 10.0, clock_step_ticks: int = 5,
                 contact_sensing: bool = False) -> SimResult:
     """Hop the simulated robot through ``goals`` with the ROS planner node in the loop.
@@ -222,9 +224,9 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
         frame_rate_hz: Keep qpos snapshots at this rate for rendering (0: none) [Hz].
         on_frame: Called with the MuJoCo data at each snapshot.
         timeout: Wall-clock budget for the whole run [s].
-        node_ik_weights: ``'sim'``: the node runs with :func:`sim_ik_weights` (its
-            ``ik.trunk_attitude`` and ``ik.angular_momentum`` parameters); ``'node'``: the
-            node's own defaults; or an ``IkWeights`` (those two fields are passed).
+        node_ik_weights: ``'node'``: the node's shipped defaults (what ``bcr-hop sim``
+            runs); or an ``IkWeights`` (its ``trunk_attitude``, ``angular_momentum`` and
+            ``upper_body_motion_cost`` are passed as the node's ``ik.*`` parameters).
         message_timeout: Longest wait for one message of the lockstep [s].
         clock_step_ticks: Control ticks per /clock step (1: strict per-tick lockstep; more
             runs faster: the node computes that many ticks from the COM estimate published
@@ -263,13 +265,13 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
                      Parameter('contact_sensing', Parameter.Type.BOOL, bool(contact_sensing))]
         weights = None
         if node_ik_weights != 'node':
-            weights = sim_ik_weights() if node_ik_weights == 'sim' else node_ik_weights
+            weights = node_ik_weights
             overrides += [Parameter(f'ik.{name}', value=getattr(weights, name))
-                          for name in ('trunk_attitude', 'angular_momentum')]
+                          for name in _PASSED_IK_WEIGHTS]
         node = HopPlannerNode(context=context, parameter_overrides=overrides)
         config = node.config
         if weights is not None and getattr(config, 'ik_weights', None) is not None:
-            for name in ('trunk_attitude', 'angular_momentum'):
+            for name in _PASSED_IK_WEIGHTS:
                 if getattr(config.ik_weights, name) != getattr(weights, name):
                     raise BcrError(f'the node did not take ik.{name}={getattr(weights, name)}:'
                                    f' it runs with {getattr(config.ik_weights, name)}')

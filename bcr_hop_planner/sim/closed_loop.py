@@ -33,17 +33,6 @@ from bcr_hop_planner.sim.tracking import InverseDynamicsFeedForward
 DEMO_STEP = 0.04              # hop length of the demo sequence in simulation [m]
 
 
-def sim_ik_weights():
-    """IK weights used in simulation: a slow trunk-attitude recovery, strong momentum task.
-
-    With the IK's defaults the reference snaps the trunk back upright within a few ticks after
-    landing, which asks the ground for a pitch moment of hundreds of N m; the robot then tips
-    over a sole edge. These weights spread the recovery over the landing phase.
-    """
-    from bcr_hop_planner.robot.ik import IkWeights
-    return IkWeights(trunk_attitude=0.01, angular_momentum=10.0)
-
-
 @dataclass(frozen=True)
 class PushSpec:
     """A push on the trunk just before a hop: a force held for ``duration``.
@@ -174,14 +163,14 @@ class ClosedLoopSim:
             feet: Sole geometry.
             sim_config: Physics and actuator settings.
             robot: A RobotModel; default: the shipped robot.
-            ik_weights: IkWeights; default: :func:`sim_ik_weights`.
+            ik_weights: IkWeights; default: the IK's (and the node's) shipped defaults.
             frame_rate_hz: Keep a qpos snapshot at this rate (0: none) [Hz].
             on_frame: Called with the data at each snapshot (e.g. a renderer).
             resync: Re-seed the IK with the measured configuration at each hop start; by
                 default the IK runs on its own reference throughout (as the ROS node does)
                 and only the plan starts from the measured COM state and soles.
         """
-        from bcr_hop_planner.robot.ik import standing_configuration, WeightedIk
+        from bcr_hop_planner.robot.ik import IkWeights, standing_configuration, WeightedIk
         from bcr_hop_planner.robot.model import default_robot
 
         if sim_config.gravity != params.gravity:
@@ -197,7 +186,7 @@ class ClosedLoopSim:
         self.sim = sim
         self.params = params
         self.feet = feet
-        self.ik = WeightedIk(robot, sim_ik_weights() if ik_weights is None else ik_weights)
+        self.ik = WeightedIk(robot, IkWeights() if ik_weights is None else ik_weights)
         self.data = sim.make_data(q)
         self.monitor = HopMonitor(sim)
         self.feedforward = InverseDynamicsFeedForward(
@@ -219,7 +208,11 @@ class ClosedLoopSim:
         sim, data = self.sim, self.data
         sim.set_targets(data, joint_targets, joint_velocities, joint_torques)
         data.xfrc_applied[sim.root_body_id, :3] = self.external_force_in_world
-        for _ in range(int(sim.config.substeps)):
+        hold = sim.config.first_order_hold
+        for i in range(int(sim.config.substeps)):
+            if hold and i:  # the target moves on along the period's velocity
+                data.ctrl[sim.position_actuator_ids] = (
+                    joint_targets + joint_velocities * (i * sim.config.timestep))
             mujoco.mj_step(sim.model, data)
             self.monitor.physics_step(data)
         self.ticks += 1
@@ -338,7 +331,7 @@ def run_closed_loop(goals: Optional[Sequence[tuple[str, HopGoal]]] = None,
         pushes: Trunk pushes, each just before the hop it names.
         settle_time: Standing time before the first hop [s].
         robot: RobotModel; default the shipped robot.
-        ik_weights: IkWeights; default :func:`sim_ik_weights`.
+        ik_weights: IkWeights; default: the shipped defaults.
         frame_rate_hz: Keep qpos snapshots at this rate for rendering (0: none) [Hz].
         on_frame: Called with the MuJoCo data at each snapshot.
 

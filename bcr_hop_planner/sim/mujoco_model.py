@@ -65,6 +65,10 @@ class SimConfig:
         ankle_kp: Position gain of the two joints nearest each sole (the ankle), so that a
             sole can comply and land flat [N m/rad]; 0: use ``kp``.
         ankle_kd: Velocity gain of the ankle joints [N m s/rad]; 0: use ``kd``.
+        first_order_hold: Within a control period, move each position target along the
+            period's velocity target (``q_k + v_k s`` at ``s`` seconds into the period), as a
+            servo that interpolates its command stream does; False: hold ``q_k`` (a step
+            every period, whose error ``v dt`` alone is 12 N m at 10 rad/s with kp 600).
     """
 
     control_rate_hz: float = 500.0
@@ -83,6 +87,7 @@ class SimConfig:
     feedforward: bool = True
     ankle_kp: float = 150.0
     ankle_kd: float = 3.75
+    first_order_hold: bool = True
 
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
@@ -96,6 +101,9 @@ class SimConfig:
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0.0:
                 raise ConfigError(f'SimConfig.{name} must be finite and >= 0, got {value!r}')
+        if not isinstance(self.first_order_hold, (bool, np.bool_)):
+            raise ConfigError(f'SimConfig.first_order_hold must be a bool, got '
+                              f'{self.first_order_hold!r}')
         if isinstance(self.substeps, bool) or int(self.substeps) != self.substeps \
                 or self.substeps < 1:
             raise ConfigError(f'SimConfig.substeps must be an integer >= 1, got {self.substeps!r}')
