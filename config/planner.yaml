@@ -67,8 +67,8 @@
     ik:
       com: 10.0  # [-] COM task weight; the rows are divided by the characteristic length l
       feet: 10.0  # [1/m] Sole task weight (both soles, position rows and attitude rows)
-      trunk_attitude: 0.03  # [-] Multiplies the plan's w_W0 (eq. 24)
-      angular_momentum: 3.0  # [-] Multiplies the plan's bracket of eq. 25; rows divided by m l^2
+      trunk_attitude: 0.01  # [-] Multiplies the plan's w_W0 (eq. 24)
+      angular_momentum: 10.0  # [-] Multiplies the plan's bracket of eq. 25; rows divided by m l^2
       posture: 0.01  # [1/iteration] Gain of the weak posture step towards the reference posture, projected onto the null space of the weighted tasks, in [0, 1]
       damping: 1e-06  # [-] Damping k of the singularity-robust inverse, > 0
       max_iterations: 4  # [-] Newton-Raphson iterations per tick, >= 1
@@ -78,8 +78,9 @@
       step_tolerance: 1e-05  # [rad or m] Once the COM and soles are met, stop when the last step was below this (the soft tasks conflict and are settled)
       soft_progress: 0.8  # [-] Once the COM and soles are met, stop when a step did not bring the weighted soft-task cost below this fraction of its previous value, in (0, 1]
       limit_passes: 3  # [-] Clamp-and-re-solve passes for the joint limits, >= 0
-      velocity_limits: false  # [-] Also bound each joint's motion in a tick by its URDF velocity limit times dt (clamped and re-solved like the position limits), so that the IK itself never asks for more. Off by default: then safety.OutputLimiter scales down what exceeds them, all joints alike. Measured on the demo hops at 500 Hz: on, the published COM stays within 0.02 mm of the plan (off: lags up to 8 mm after landings) and the soles within 0.27 mm (off: 2.2 mm), but the clamped joints cost the soft angular-momentum task: flight |L| up to 0.19 kg m^2/s on the turning hop (off: 0.0035), which a real robot in flight cannot follow. Only used by method='sr'
+      velocity_limits: false  # [-] Also bound each joint's motion in a tick by its URDF velocity limit times dt (clamped and re-solved like the position limits), so that the IK itself never asks for more (off: safety.OutputLimiter scales down what exceeds them). On, the clamped joints cost the angular-momentum task (flight |L| 0.19 kg m^2/s on the turning hop, docs/ik.md). Only used by method='sr'
       method: 'qp'  # [-] 'qp': joint position, velocity and acceleration bounds inside every step (box-constrained least squares); 'sr': the paper's SR-inverse with the clamp-and-re-solve position limits above (the solver before 'qp') (qp | sr)
-      acceleration_limit: 5000.0  # [rad/s^2] 'qp': bound on every joint's acceleration a_max, > 0. The URDF has none. The plans' flight foot trajectories need ~1,800 rad/s^2 at hip and knee (5 cm forward hop, benchmarks/ik_limits.py); below that the soles fall behind and the COM and base follow them off the plan (1000: COM 12 mm off). 5000 keeps COM and soles within 2e-6 m on the five hop kinds and the largest torque within ~2x the URDF efforts (SR-inverse: 25x)
+      acceleration_limit: 5000.0  # [rad/s^2] 'qp': bound on every joint's acceleration a_max, > 0. The URDF has none. The plans' flight foot trajectories need ~1,800 rad/s^2 at hip and knee (5 cm forward hop, benchmarks/ik_limits.py); below that the soles fall behind and the COM and base follow them off the plan (1000: COM 12 mm off). 5000 keeps COM and soles within 7 / 12 um on the five hop kinds and the largest torque within ~2x the URDF efforts (SR-inverse: 25x)
       braking_fraction: 0.5  # [-] 'qp': the deceleration with which a joint may approach a position limit, as a fraction of acceleration_limit, in (0, 1]
       active_set_passes: 12  # [-] 'qp': active-set passes of each box-constrained step, >= 1
+      upper_body_motion_cost: 0.0003  # [-] 'qp': weight of |dq_j - z_j|^2 for the joints outside the leg chains (arms, head, waist; limits.upper_body_joints), z the posture step, >= 0. With 0 the momentum task swings the arms as momentum wheels into their limits (demo: 2,900 rad/s^2 p99, 2.3x the URDF efforts); with it the trunk takes the momentum (docs/ik.md, "Upper-body motion cost")

@@ -123,14 +123,15 @@ def talos_urdf_path() -> str:
 
 # What `bcr-hop plan --example paper --wholebody` prints and the README states
 # (its measured table, "whole-body check"), to the digits it states:
-# ZMP error max / rms 29.1 / 9.8 mm, never outside the support, flight |L| 0.0021 kg m^2/s.
+# ZMP error max / rms 118.1 / 17.5 mm, 14 ms outside the support, flight |L| 0.0024 kg m^2/s
+# (shipped IK weights trunk 0.01 / momentum 10: docs/ik.md).
 # A figure is its rounding interval (9.8 mm: [9.75, 9.85] mm),
 # widened by PLATFORM_MARGIN = 1 %: the IK is deterministic here (the same digits on every
 # run), the margin covers other BLAS / pinocchio / OSQP builds changing the IK's last
 # iterations; it is far below the 5x / 10x slack these checks had.
 #: key -> (documented figure, half of its last stated digit), SI units.
-WHOLEBODY_DOCUMENTED = {'zmp_error_max': (29.1e-3, 0.05e-3), 'zmp_error_rms': (9.8e-3, 0.05e-3),
-                        'flight_angular_momentum_max': (0.0021, 0.00005)}
+WHOLEBODY_DOCUMENTED = {'zmp_error_max': (118.1e-3, 0.05e-3), 'zmp_error_rms': (17.5e-3, 0.05e-3),
+                        'flight_angular_momentum_max': (0.0024, 0.00005)}
 PLATFORM_MARGIN = 0.01
 
 

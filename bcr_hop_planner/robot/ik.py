@@ -101,7 +101,7 @@ class IkWeights:
             [rad/s^2], > 0. The URDF has none. The plans' flight foot trajectories need
             ~1,800 rad/s^2 at hip and knee (5 cm forward hop, benchmarks/ik_limits.py);
             below that the soles fall behind and the COM and base follow them off the plan
-            (1000: COM 12 mm off). 5000 keeps COM and soles within 2e-6 m on the five hop
+            (1000: COM 12 mm off). 5000 keeps COM and soles within 7 / 12 um on the five hop
             kinds and the largest torque within ~2x the URDF efforts (SR-inverse: 25x).
         braking_fraction: ``'qp'``: the deceleration with which a joint may approach a
             position limit, as a fraction of ``acceleration_limit``, in (0, 1] [-].
