@@ -16,15 +16,16 @@ rosbag2_bagfile_information:
       0.001\nhop.reference_blend_max_velocity: 0.05\nhop.rkg_steps_per_phase: 100\n\
       hop.timing: auto\nhop.vertical_mode: default\nhop.z1: 0.27\nhop.z2: 0.28\nhop.zT:
       0.27\nhop.zmp_margin: 0.005\nhop.zmp_mode: constrained\nik.acceleration_limit:
-      5000.0\nik.active_set_passes: 12\nik.angular_momentum: 3.0\nik.braking_fraction:
+      5000.0\nik.active_set_passes: 12\nik.angular_momentum: 10.0\nik.braking_fraction:
       0.5\nik.com: 10.0\nik.com_tolerance: 1.0e-06\nik.damping: 1.0e-06\nik.feet:
       10.0\nik.limit_passes: 3\nik.max_iterations: 4\nik.method: qp\nik.posture: 0.01\n\
       ik.soft_progress: 0.8\nik.soft_tolerance: 1.0e-06\nik.sole_tolerance: 1.0e-06\n\
-      ik.step_tolerance: 1.0e-05\nik.trunk_attitude: 0.03\nik.velocity_limits: false\n\
-      limit_output: true\nlookahead: true\nplan_ahead_s: 0.01\nrealtime_priority:
-      0\nrobot.characteristic_length: 0.0\nrobot.left_sole_frame: l_sole\nrobot.right_sole_frame:
-      r_sole\nrobot.trunk_frame: torso\nstart.com_height: 0.26\nstart.x: 0.0\nstart.y:
-      0.0\nstart.yaw: 0.0\ntiming_log_path: ''\nurdf_path: ''\nworld_frame: world\n"
+      ik.step_tolerance: 1.0e-05\nik.trunk_attitude: 0.01\nik.upper_body_motion_cost:
+      0.0003\nik.velocity_limits: false\nlimit_output: true\nlookahead: true\nplan_ahead_s:
+      0.01\nrealtime_priority: 0\nrobot.characteristic_length: 0.0\nrobot.left_sole_frame:
+      l_sole\nrobot.right_sole_frame: r_sole\nrobot.trunk_frame: torso\nstart.com_height:
+      0.26\nstart.x: 0.0\nstart.y: 0.0\nstart.yaw: 0.0\ntiming_log_path: ''\nurdf_path:
+      ''\nworld_frame: world\n"
     bcr_hop/recorded_by: bcr-hop demo
   duration:
     nanoseconds: 1300000000
