@@ -8,6 +8,8 @@
     world_frame: 'world'  # [-] frame of com_state, hop_goal(s) and of every output
     com_state_timeout_s: 0.1  # [s] age after which the COM estimate is stale and hops are planned from the reference state
     com_state_max_deviation_m: 0.15  # [m] a COM estimate farther than this from the COM reference is implausible and ignored (counted in diagnostics)
+    foot_pose_timeout_s: 0.1  # [s] age after which a measured sole pose (left_foot_pose, right_foot_pose) is stale; each hop is planned from the measured take-off soles while both are fresh, else from the reference soles (the previous plan's landing)
+    foot_pose_max_deviation_m: 0.05  # [m] a measured sole pose farther than this (horizontally) from the sole reference is implausible and ignored (counted in diagnostics)
     goal_queue_size: 16  # [-] maximum queued goals; the newest is rejected when full
     limit_output: true  # [-] pass every IK output through the safety OutputLimiter (URDF velocity and position limits, NaN hold) before publishing; false only to see the raw IK output
     plan_ahead_s: 0.01  # [s] the next hop is planned in a worker thread this long before the hop boundary, from the COM estimate of that tick carried forward along the plan in flight (from idle: the hop starts this long after its goal is taken in); 0 = plan at the boundary inside the tick

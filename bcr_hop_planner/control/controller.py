@@ -54,8 +54,8 @@ from bcr_hop_planner.control.sequencer import HopSequencer
 from bcr_hop_planner.control.touchdown import TouchdownSwitch
 from bcr_hop_planner.control.tracking import Tracker, zmp_margin
 from bcr_hop_planner.exceptions import ConfigError
-from bcr_hop_planner.planning.config import (ComState, FootGeometry, HopGoal, HopParams,
-                                             StartState, standing_start)
+from bcr_hop_planner.planning.config import (ComState, FootGeometry, FootPose, HopGoal,
+                                             HopParams, StartState, standing_start)
 from bcr_hop_planner.planning.sample import PlanSample
 from bcr_hop_planner.robot.ik import IkWeights
 
@@ -137,6 +137,19 @@ class HopController:
         never be seen); at most ``MAX_PENDING_ESTIMATES`` wait (then the new one is ignored).
         """
         self._intake.push_com_estimate(com, stamp_s)
+
+    def push_foot_pose(self, side: str, pose: FootPose, stamp_s: Optional[float] = None
+                       ) -> None:
+        """Give a measured sole pose (``'left'``/``'right'``, world frame), valid from ``stamp_s``.
+
+        With fresh poses of both soles, each hop is planned from them (its take-off soles);
+        the published motion joins them from the reference soles over the take-off support
+        (:mod:`bcr_hop_planner.control.footholds`).
+
+        Raises:
+            ConfigError: Unknown side, or not a FootPose.
+        """
+        self._intake.push_foot_pose(side, pose, stamp_s)
 
     def push_contact(self, side: str, stamp_s: float, force_z_n: float) -> None:
         """Give a measured normal force of a sole (``'left'``/``'right'``) [N] at ``stamp_s``.
@@ -226,6 +239,15 @@ class HopController:
     def com_estimates_rejected(self) -> int:
         """COM estimates ignored so far (implausible, or too many waiting)."""
         return self._intake.com_estimates_rejected
+
+    @property
+    def foot_poses_rejected(self) -> int:
+        """Measured sole poses ignored so far (implausible, or too many waiting)."""
+        return self._intake.foot_poses_rejected
+
+    def foot_pose_state(self, t: float) -> str:
+        """'none', 'fresh' or 'stale': the measured sole poses at time ``t`` [s]."""
+        return self._intake.foot_pose_state(t)
 
     @property
     def hops_completed(self) -> int:
@@ -330,7 +352,8 @@ class HopController:
         new_plan = False
         contact_event = ''
         try:
-            intake.take_due(t, self._com_reference(), hops.launched, rejections)
+            intake.take_due(t, self._com_reference(), hops.launched, rejections,
+                            self._sole_references())
             estimate_error = intake.take_estimate_error()
             if estimate_error:
                 errors.append(estimate_error)
@@ -352,7 +375,8 @@ class HopController:
                     new_plan = self._start_next_hop(t, rejections)
             if hops.next is None:
                 if intake.queue and hops.launch_due(t):  # at most one launch per tick
-                    hops.launch(t, intake.queue.popleft(), intake.fresh_estimate(t), errors)
+                    hops.launch(t, intake.queue.popleft(), intake.fresh_estimate(t), errors,
+                                intake.fresh_foot_poses(t))
                 if hops.starts_now(t):  # plan_ahead_s = 0
                     new_plan = self._start_next_hop(t, rejections)
             hops.mark_idle(t)
@@ -421,6 +445,16 @@ class HopController:
             return sample.com_position_in_world
         return self._hops.reference.com.position_in_world
 
+    def _sole_references(self) -> dict[str, np.ndarray]:
+        """The soles the measured poses are checked against: the last tracked, or the reference."""
+        sample = self._tracker.last_safe_sample
+        if sample is not None:
+            return {'left': sample.transform_left_sole_to_world[:3, 3],
+                    'right': sample.transform_right_sole_to_world[:3, 3]}
+        reference = self._hops.reference
+        return {'left': reference.left_foot.position_in_world,
+                'right': reference.right_foot.position_in_world}
+
     def _start_next_hop(self, t: float, rejections: list[Rejection]) -> bool:
         """Start the launched hop at ``t`` (waits for its plan); False if it was rejected."""
         failure = self._hops.start_next(t)
@@ -473,4 +507,5 @@ class HopController:
             queue_length=len(intake.queue) + hops.launched,
             com_estimate_state=intake.estimate_state(t), planned_from=hops.planned_from,
             plan_compute_s=hops.plan_compute_s, last_plan_t=hops.last_plan_t, error=error,
-            rejections=tuple(rejections), **tracking)
+            rejections=tuple(rejections), foot_pose_state=intake.foot_pose_state(t),
+            footholds_from=hops.footholds_from, **tracking)

@@ -24,6 +24,11 @@ Behaviour:
   ``com_state_max_deviation_m`` from the COM reference is implausible: it is ignored and
   counted (``com_estimates_rejected``). An estimate older than ``com_state_timeout_s`` is
   stale (:meth:`GoalIntake.estimate_state`); only a fresh one is used to plan a hop.
+- **Measured sole poses** (``'left'``, ``'right'``), timed like the estimates: one farther than
+  ``foot_pose_max_deviation_m`` (horizontally) from that sole's reference is implausible,
+  ignored and counted (``foot_poses_rejected``); they are fresh while both are at most
+  ``foot_pose_timeout_s`` old (:meth:`GoalIntake.foot_pose_state`), and only fresh ones are
+  used to plan a hop.
 """
 
 from __future__ import annotations
@@ -36,7 +41,8 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from bcr_hop_planner.control.interface import ControllerSettings, Rejection, REJECTION_REASONS
-from bcr_hop_planner.planning.config import ComState, HopGoal
+from bcr_hop_planner.exceptions import ConfigError
+from bcr_hop_planner.planning.config import ComState, FootPose, HopGoal
 
 # COM estimates stamped ahead that may wait to be taken in (more are ignored and counted).
 MAX_PENDING_ESTIMATES = 64
@@ -48,8 +54,8 @@ class PendingInput:
 
     stamp_s: Optional[float]  # None: at the next tick [s]
     seq: int  # arrival order
-    kind: str  # 'goals' or 'com'
-    payload: Any  # a tuple of HopGoal, or a ComState
+    kind: str  # 'goals', 'com' or 'foot'
+    payload: Any  # a tuple of HopGoal, a ComState, or (side, FootPose)
 
 
 class GoalIntake:
@@ -72,6 +78,10 @@ class GoalIntake:
         self.estimate: Optional[ComState] = None
         self.estimate_t = -math.inf  # stamp of ``estimate`` [s]
         self._estimate_error = ''
+        self.foot_poses_rejected = 0
+        self.foot_poses: dict[str, Optional[FootPose]] = {'left': None, 'right': None}
+        self.foot_pose_t = {'left': -math.inf, 'right': -math.inf}  # their stamps [s]
+        self._foot_error = ''
         self._push_rejections: list[Rejection] = []
         self._seq = 0
 
@@ -120,6 +130,30 @@ class GoalIntake:
             return
         self._push('com', com, stamp_s)
 
+    def push_foot_pose(self, side: str, pose: FootPose, stamp_s: Optional[float]) -> None:
+        """Keep a measured sole pose (``side``: 'left' or 'right') until the tick of ``stamp_s``.
+
+        It replaces one of the same sole received earlier, not yet taken in, with the same
+        stamp; at most ``MAX_PENDING_ESTIMATES`` per sole wait (then the new one is ignored).
+
+        Raises:
+            ConfigError: Unknown side, or not a FootPose.
+        """
+        if side not in self.foot_poses:
+            raise ConfigError(f"foot pose side must be 'left' or 'right', got {side!r}")
+        if not isinstance(pose, FootPose):
+            raise ConfigError(f'foot pose must be a FootPose, got {type(pose).__name__}')
+        stamp_s = _stamp(stamp_s)
+        self.inputs = [item for item in self.inputs if not (
+            item.kind == 'foot' and item.payload[0] == side and item.stamp_s == stamp_s)]
+        if sum(item.kind == 'foot' and item.payload[0] == side
+               for item in self.inputs) >= MAX_PENDING_ESTIMATES:
+            self.foot_poses_rejected += 1
+            self._foot_error = (f'{side} foot pose ignored: {MAX_PENDING_ESTIMATES} poses '
+                                f'stamped ahead are already waiting')
+            return
+        self._push('foot', (side, pose), stamp_s)
+
     def reject(self, t: float, reason: str, message: str,
                goal: Optional[HopGoal] = None) -> Rejection:
         """Record a rejection at ``t`` [s] (a reason not in REJECTION_REASONS: 'invalid')."""
@@ -144,13 +178,14 @@ class GoalIntake:
         return rejections
 
     def take_estimate_error(self) -> str:
-        """Why the last estimate was ignored since the last call ('' if none)."""
-        error = self._estimate_error
-        self._estimate_error = ''
+        """Why the last estimate (or sole pose) was ignored since the last call ('' if none)."""
+        error = '; '.join(text for text in (self._estimate_error, self._foot_error) if text)
+        self._estimate_error = self._foot_error = ''
         return error
 
     def take_due(self, t: float, reference_com_in_world: np.ndarray, launched: int,
-                 rejections: list[Rejection]) -> None:
+                 rejections: list[Rejection],
+                 reference_soles_in_world: Optional[dict[str, np.ndarray]] = None) -> None:
         """Take in the inputs due at ``t`` [s]: queue the goals, keep the plausible estimate.
 
         Args:
@@ -158,6 +193,8 @@ class GoalIntake:
             reference_com_in_world: The COM reference the estimates are checked against [m].
             launched: The hops launched, not started (they count against the queue).
             rejections: The tick's rejections (goals that no longer fit are added).
+            reference_soles_in_world: ``{'left': xyz, 'right': xyz}``, the sole references the
+                measured sole poses are checked against [m] (None: not checked).
         """
         if not self.inputs:
             return
@@ -172,6 +209,9 @@ class GoalIntake:
             if item.kind == 'com':
                 self._take_estimate(t, item, reference_com_in_world)
                 continue
+            if item.kind == 'foot':
+                self._take_foot_pose(t, item, reference_soles_in_world)
+                continue
             self.pending_goals -= len(item.payload)
             for goal in item.payload:
                 if len(self.queue) + launched >= self.settings.goal_queue_size:  # filled meanwhile
@@ -183,7 +223,7 @@ class GoalIntake:
         """Drop the queued goals and those not yet taken in; return how many."""
         dropped = len(self.queue) + self.pending_goals
         self.queue.clear()
-        self.inputs = [item for item in self.inputs if item.kind == 'com']
+        self.inputs = [item for item in self.inputs if item.kind != 'goals']
         self.pending_goals = 0
         return dropped
 
@@ -198,6 +238,21 @@ class GoalIntake:
     def fresh_estimate(self, t: float) -> Optional[ComState]:
         """The COM estimate if it is fresh at ``t`` [s], else None."""
         return self.estimate if self.estimate_state(t) == 'fresh' else None
+
+    def foot_pose_state(self, t: float) -> str:
+        """'none' (not both soles received), 'fresh' or 'stale' at time ``t`` [s]."""
+        if any(pose is None for pose in self.foot_poses.values()):
+            return 'none'
+        if any(t - stamp > self.settings.foot_pose_timeout_s
+               for stamp in self.foot_pose_t.values()):
+            return 'stale'
+        return 'fresh'
+
+    def fresh_foot_poses(self, t: float) -> Optional[tuple[FootPose, FootPose]]:
+        """The measured (left, right) sole poses if both are fresh at ``t`` [s], else None."""
+        if self.foot_pose_state(t) != 'fresh':
+            return None
+        return self.foot_poses['left'], self.foot_poses['right']
 
     def _push(self, kind: str, payload: Any, stamp_s: Optional[float]) -> None:
         self._seq += 1
@@ -216,6 +271,22 @@ class GoalIntake:
             return
         self.estimate = estimate
         self.estimate_t = t if item.stamp_s is None else item.stamp_s
+
+    def _take_foot_pose(self, t: float, item: PendingInput,
+                        reference_soles_in_world: Optional[dict[str, np.ndarray]]) -> None:
+        side, pose = item.payload
+        if reference_soles_in_world is not None:
+            offset = (pose.position_in_world[:2]
+                      - np.asarray(reference_soles_in_world[side], dtype=float)[:2])
+            deviation = math.hypot(*offset.tolist())
+            limit = self.settings.foot_pose_max_deviation_m
+            if deviation > limit:
+                self.foot_poses_rejected += 1
+                self._foot_error = (f'{side} foot pose ignored: {deviation:.3f} m from the '
+                                    f'sole reference (> foot_pose_max_deviation_m={limit})')
+                return
+        self.foot_poses[side] = pose
+        self.foot_pose_t[side] = t if item.stamp_s is None else item.stamp_s
 
 
 def _stamp(stamp_s: Optional[float]) -> Optional[float]:

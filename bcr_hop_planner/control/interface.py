@@ -47,6 +47,11 @@ class ControllerSettings:
             :attr:`HopController.com_estimates_rejected`) [m], > 0.
         plan_ahead_s: How long before a hop boundary the next hop is planned (see the module
             docstring; 0 = at the boundary, in the tick) [s], >= 0.
+        foot_pose_timeout_s: Age after which a measured sole pose is stale [s], > 0; a hop is
+            planned from the measured soles only when both are fresh.
+        foot_pose_max_deviation_m: A measured sole pose farther than this (horizontally) from
+            the sole's reference of the tick that takes it in is implausible and ignored
+            (counted in :attr:`HopController.foot_poses_rejected`) [m], > 0.
     """
 
     control_rate_hz: float = 500.0
@@ -56,9 +61,17 @@ class ControllerSettings:
     limit_output: bool = True
     com_state_max_deviation_m: float = 0.15
     plan_ahead_s: float = 0.0
+    foot_pose_timeout_s: float = 0.1
+    foot_pose_max_deviation_m: float = 0.05
 
     def __post_init__(self) -> None:
         """Validate; raise ConfigError naming the bad value."""
+        for name in ('foot_pose_timeout_s', 'foot_pose_max_deviation_m'):
+            value = getattr(self, name)
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not math.isfinite(value) or value <= 0.0):
+                raise ConfigError(f'{name} must be > 0, got {name}={value!r}')
+            object.__setattr__(self, name, float(value))
         rate = self.control_rate_hz
         if not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0.0:
             raise ConfigError(f'control_rate_hz must be > 0 Hz, got {rate=}')
@@ -149,6 +162,10 @@ class TickOutput:
             :meth:`HopController.lookahead_request`; bit-identical either way).
         contact_event: What the measured sole forces changed at this tick ('' if nothing):
             a touchdown and the landing replanned, a late touchdown, a failed lift-off.
+        foot_pose_state: The measured sole poses: ``'none'`` (not both received),
+            ``'fresh'`` or ``'stale'``.
+        footholds_from: Where the current hop's take-off soles are: ``'measured'``,
+            ``'reference'`` (the previous plan's landing) or ``''`` (idle before any hop).
     """
 
     t: float
@@ -182,3 +199,5 @@ class TickOutput:
     limit_message: str = ''
     ik_from_lookahead: bool = False
     contact_event: str = ''
+    foot_pose_state: str = 'none'
+    footholds_from: str = ''

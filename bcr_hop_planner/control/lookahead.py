@@ -5,10 +5,10 @@ limiter) is already determined; :func:`~bcr_hop_planner.control.lookahead_chain.
 computes it. In one Python process that computation would compete with the ticks for the GIL, so
 :class:`LookaheadProcess` runs it in a child Python process (``python -m
 bcr_hop_planner.control.lookahead``, talking over a socket pair): the child rebuilds the robot from
-its URDF text and re-plans each hop from the plan's own inputs (``plan_hop`` is a pure function),
-so only small messages cross. With a real-time node the child runs at SCHED_FIFO below the
-control thread, else at SCHED_BATCH, so that waking it up never preempts the control thread
-(see ``_set_scheduler``; when it falls behind, the ticks compute their IK themselves). The
+its URDF text and re-plans each hop from the plan's own inputs (``plan_from_inputs`` of
+:mod:`~bcr_hop_planner.control.footholds` is a pure function), so only small messages cross.
+With a real-time node the child runs at SCHED_FIFO below the control thread, else at
+SCHED_BATCH, so that waking it up never preempts the control thread (see ``_set_scheduler``; when it falls behind, the ticks compute their IK themselves). The
 controller uses an entry only when its inputs are exactly the tick's (see
 ``HopController.lookahead_request``); the child computes with the same code and libraries,
 and a test checks that the outputs are bit-identical with and without it.
@@ -33,6 +33,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from bcr_hop_planner.control.footholds import plan_from_inputs, plan_inputs
 from bcr_hop_planner.control.lookahead_chain import (compute_lookahead, LookaheadRequest,
                                                      LookaheadSegment)
 from bcr_hop_planner.control.tracking import TrackedTick
@@ -166,8 +167,7 @@ class LookaheadProcess:
             if segment.plan is not None or segment.inputs is not None:
                 if segment.serial not in self._plans:
                     plan = segment.plan
-                    inputs = segment.inputs if plan is None else (
-                        plan.start, plan.goal, plan.params, plan.feet, plan.reference)
+                    inputs = segment.inputs if plan is None else plan_inputs(plan)
                     plans.append((segment.serial, *inputs))
                     self._plans[segment.serial] = True
                     while len(self._plans) > PLANS_KEPT:
@@ -279,7 +279,6 @@ def serve(conn: Connection) -> None:
     from scipy import sparse  # noqa: F401
 
     from bcr_hop_planner.robot.ik import WeightedIk
-    from bcr_hop_planner.planning.planner import plan_hop
     from bcr_hop_planner.robot.model import load_robot
     from bcr_hop_planner.robot.safety import OutputLimiter
 
@@ -317,9 +316,9 @@ def serve(conn: Connection) -> None:
             if robot_message is not None:
                 tools = load(robot_message)
                 plans.clear()
-            for serial, start, goal, params, feet, reference in new_plans:
+            for serial, *inputs in new_plans:
                 try:
-                    plans[serial] = plan_hop(start, goal, params, feet, reference=reference)
+                    plans[serial] = plan_from_inputs(*inputs)
                 except Exception:  # noqa: BLE001 - its segment is not computed
                     plans[serial] = None
                 while len(plans) > PLANS_KEPT:

@@ -49,8 +49,8 @@ class LookaheadSegment:
             ready yet (then ``inputs`` is set).
         reference: The standing hold's state (``StartState``).
         feet: The standing hold's sole geometry.
-        inputs: A hop's ``plan_hop`` arguments (start, goal, params, feet, reference), or
-            None.
+        inputs: A hop's ``plan_from_inputs`` arguments (start, goal, params, feet,
+            reference, foothold shift), or None.
         until: The standing hold ends at the first tick at or after this time [s] (a launched
             hop starts there); None: it does not end.
     """

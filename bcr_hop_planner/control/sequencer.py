@@ -41,9 +41,12 @@ from itertools import count
 import time
 from typing import Any, Optional
 
+from bcr_hop_planner.control.footholds import (fit_foothold_shift, FootholdShift,
+                                               plan_from_inputs)
 from bcr_hop_planner.control.interface import ControllerSettings, TIME_EPSILON_S
 from bcr_hop_planner.exceptions import BcrError, ConfigError, InfeasibleGoal
-from bcr_hop_planner.planning.config import ComState, FootGeometry, HopGoal, HopParams, StartState
+from bcr_hop_planner.planning.config import (ComState, FootGeometry, FootPose, HopGoal,
+                                             HopParams, StartState)
 from bcr_hop_planner.planning.sample import PlanSample
 
 
@@ -56,7 +59,8 @@ class NextHop:
     start_t: Optional[float]  # None: at the end of the hop in flight [s]
     result: Any  # has .result() -> (plan or None, exception or None, compute time [s])
     serial: int = 0  # names the plan in the lookahead's entries
-    inputs: Optional[tuple] = None  # (start, goal, params, feet, reference) of plan_hop
+    inputs: Optional[tuple] = None  # (start, goal, params, feet, reference, shift): its plan
+    footholds: str = 'reference'  # 'measured' or 'reference': where its take-off soles are
 
 
 class Done:
@@ -103,6 +107,7 @@ class HopSequencer:
         self.plan_t0 = 0.0  # its start time [s]
         self.plan_serial = 0
         self.planned_from = ''
+        self.footholds_from = ''  # the hop in flight's take-off soles: measured or reference
         self.hop_index = 0
         self.hops_completed = 0
         self.idle_t0: Optional[float] = None  # start of the standing hold [s]
@@ -177,7 +182,8 @@ class HopSequencer:
             t - self.plan_t0 < plan.duration - self.settings.plan_ahead_s - TIME_EPSILON_S)
 
     def launch(self, t: float, goal: HopGoal, estimate: Optional[ComState],
-               errors: list[str]) -> None:
+               errors: list[str],
+               soles: Optional[tuple[FootPose, FootPose]] = None) -> None:
         """Launch the plan of ``goal`` at ``t`` [s] from ``estimate`` (fresh, or None).
 
         Args:
@@ -185,6 +191,8 @@ class HopSequencer:
             goal: The goal popped from the queue.
             estimate: The fresh COM estimate, or None (plan from the reference state).
             errors: The tick's errors (an unusable estimate is reported there).
+            soles: The fresh measured (left, right) sole poses, or None (plan from the
+                reference soles).
         """
         plan = self.plan
         ahead = self.settings.plan_ahead_s
@@ -203,17 +211,23 @@ class HopSequencer:
         params = self.params
         feet = self.pending_feet if self.pending_feet is not None else self.feet
         # Where the published reference will be at the hop start: the plan's samples start
-        # there and join the plan from the estimate (HopParams.reference_blend).
+        # there and join the plan from the estimate (HopParams.reference_blend); with
+        # measured soles, the reference carried with them into the plan's frame.
+        boundary = self.boundary_state.com
+        shift, start, footholds = self.measured_footholds(t, start, soles, errors)
+        if shift is not None:
+            boundary = shift.to_plan_frame(boundary)
         reference = None
         if source == 'estimate':
-            reference = self.boundary_state.com
-        from bcr_hop_planner.planning.planner import plan_hop
+            reference = boundary
+        elif shift is not None:  # the reference state, standing on the measured soles
+            start = StartState(boundary, start.left_foot, start.right_foot)
+        inputs = (start, goal, params, feet, reference, shift)
 
         def job() -> tuple[Any, Optional[BaseException], float]:
             began = time.perf_counter()
             try:
-                return (plan_hop(start, goal, params, feet, reference=reference), None,
-                        time.perf_counter() - began)
+                return plan_from_inputs(*inputs), None, time.perf_counter() - began
             except Exception as exn:  # noqa: BLE001 - reported at the start tick
                 return None, exn, time.perf_counter() - began
 
@@ -223,7 +237,40 @@ class HopSequencer:
             failure = (None, exn, 0.0)
             future = Done(lambda: failure)
         self.next = NextHop(goal, source, None if plan is not None else t + ahead, future,
-                            next(self._serials), (start, goal, params, feet, reference))
+                            next(self._serials), inputs, footholds)
+
+    def measured_footholds(self, t: float, start: StartState,
+                           soles: Optional[tuple[FootPose, FootPose]], errors: list[str]
+                           ) -> tuple[Optional[FootholdShift], StartState, str]:
+        """The take-off soles of a hop launched at ``t`` [s]: measured if usable.
+
+        The measured soles are used when both are given and both soles are on the ground at
+        ``t`` (the hop in flight is in its landing support, or the robot stands); their x, y
+        and yaw count, their height is the reference's (the ground's).
+
+        Returns:
+            ``(shift, start, footholds)``: the shift from the measured soles to the reference
+            ones (None: none, or the soles are not used), ``start`` with its soles replaced,
+            and ``'measured'`` or ``'reference'``.
+        """
+        if soles is None:
+            return None, start, 'reference'
+        plan = self.plan
+        if plan is not None:
+            now = plan.sample(t - self.plan_t0)
+            if not (now.left_in_contact and now.right_in_contact) or now.phase not in (
+                    'landing_support', 'settled'):
+                errors.append(f'measured soles not used: the hop in flight is in its '
+                              f'{now.phase} phase at the launch (plan_ahead_s='
+                              f'{self.settings.plan_ahead_s} s); planned from the reference '
+                              f'soles')
+                return None, start, 'reference'
+        boundary = self.boundary_state
+        reference = (boundary.left_foot, boundary.right_foot)
+        measured = tuple(FootPose([*sole.position_in_world[:2], ref.position_in_world[2]],
+                                  sole.yaw) for sole, ref in zip(soles, reference))
+        shift = fit_foothold_shift(reference, measured)
+        return shift, StartState(start.com, *measured), 'measured'
 
     @property
     def boundary_state(self) -> StartState:
@@ -280,6 +327,7 @@ class HopSequencer:
         self.plan_t0 = t
         self.plan_serial = upcoming.serial
         self.planned_from = upcoming.source
+        self.footholds_from = upcoming.footholds
         self.hop_index += 1
         self.idle_t0 = None
         self.last_plan_t = t

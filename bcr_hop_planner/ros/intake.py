@@ -13,7 +13,10 @@ Sole wrenches (``left_foot_wrench``, ``right_foot_wrench``, ``geometry_msgs/Wren
 each sole frame, as a ros2_control force-torque sensor broadcaster publishes them) give the
 controller each sole's normal force at its stamp; a wrench in another frame, with a NaN, or
 older than the contact staleness bound is refused with a reason (a throttled warning and
-``last_error``).
+``last_error``). Measured sole poses (``left_foot_pose``, ``right_foot_pose``,
+``geometry_msgs/PoseStamped`` in the world frame) give the controller each sole's placement at
+its stamp; one in another frame, with a NaN, or older than ``foot_pose_timeout_s`` is refused
+the same way and counted (``foot_poses_refused``).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from bcr_hop_planner.ros.scheduling import NS_PER_S, TickClock
 
 MAX_FUTURE_STAMP_S = 10.0  # inputs stamped further ahead than this are applied at once [s]
 WRENCH_TOPICS = (('left', 'left_foot_wrench'), ('right', 'right_foot_wrench'))
+FOOT_POSE_TOPICS = (('left', 'left_foot_pose'), ('right', 'right_foot_pose'))
 
 
 class Intake:
@@ -70,10 +74,12 @@ class Intake:
         self._sole_frames = dict(zip(('left', 'right'), sole_frames))
         self._max_wrench_age_ns = int(max_wrench_age_s * NS_PER_S)
         self.wrenches_rejected = 0
+        self._foot_pose_subscriptions: list = []
+        self.foot_poses_refused = 0  # wrong frame, not finite, stale (at the intake)
 
     def subscribe(self, node: Node, polled: bool, goal_qos: QoSProfile,
                   wrenches: bool = False) -> None:
-        """Create the ``com_state``, ``hop_goal`` and ``hop_goals`` subscriptions of ``node``.
+        """Create the ``com_state``, foot pose, ``hop_goal`` and ``hop_goals`` subscriptions.
 
         Args:
             node: The planner node.
@@ -90,6 +96,10 @@ class Intake:
                 node.create_subscription(WrenchStamped, topic,
                                          lambda msg, side=side: self.wrench(side, msg),
                                          qos_profile_sensor_data)
+            for side, topic in FOOT_POSE_TOPICS:
+                node.create_subscription(PoseStamped, topic,
+                                         lambda msg, side=side: self.foot_pose(side, msg),
+                                         qos_profile_sensor_data)
             for msg_type, topic, handle in goals:
                 node.create_subscription(msg_type, topic, handle, goal_qos)
             return
@@ -102,6 +112,9 @@ class Intake:
         for side, topic in WRENCH_TOPICS if wrenches else ():  # the newest force of each sole
             self._wrench_subscriptions.append((side, node.create_subscription(
                 WrenchStamped, topic, _ignore, best_effort_newest, callback_group=group)))
+        for side, topic in FOOT_POSE_TOPICS:  # the newest pose of each sole
+            self._foot_pose_subscriptions.append((side, node.create_subscription(
+                PoseStamped, topic, _ignore, best_effort_newest, callback_group=group)))
         # Goals within a time budget in the slack; reliable KEEP_ALL: what is not taken yet
         # waits in DDS, and the sender is throttled by flow control.
         for msg_type, topic, handle in goals:
@@ -195,6 +208,37 @@ class Intake:
             latest = self._take_newest(subscription, WrenchStamped, f'{side}_foot_wrench')
             if latest is not None:
                 self._take_wrench(side, latest)
+
+    # ------------------------------------------------------------------ sole poses
+    def foot_pose(self, side: str, msg: PoseStamped) -> None:
+        """Take in a measured sole pose (applied at the first tick at or after its stamp)."""
+        with self._lock:
+            self._take_foot_pose(side, msg)
+        self._counts[f'{side}_foot_pose'] += 1
+
+    def _take_foot_pose(self, side: str, msg: PoseStamped) -> None:
+        topic = f'{side}_foot_pose'
+        try:
+            pose, stamp_ns = ros_messages.foot_pose_from_pose_stamped(msg, self._frame, topic)
+            last = self._clock.last_tick_stamp_ns
+            max_age_ns = int(self._controller.settings.foot_pose_timeout_s * NS_PER_S)
+            if stamp_ns and last is not None and last - stamp_ns > max_age_ns:
+                raise BcrError(f'stale: stamped {(last - stamp_ns) / NS_PER_S:.3f} s before '
+                               f'the last tick (more than foot_pose_timeout_s='
+                               f'{max_age_ns / NS_PER_S} s)')
+        except BcrError as exn:
+            self.foot_poses_refused += 1
+            self._log('warning', topic, f'{topic} refused: {exn}')
+            self._status.last_error = f'{topic} refused: {exn}'
+        else:
+            self._controller.push_foot_pose(side, pose, self.input_time(stamp_ns))
+
+    def poll_foot_poses(self) -> None:
+        """Wall clock: take the newest pose of each sole, if any (call with the lock held)."""
+        for side, subscription in self._foot_pose_subscriptions:
+            latest = self._take_newest(subscription, PoseStamped, f'{side}_foot_pose')
+            if latest is not None:
+                self._take_foot_pose(side, latest)
 
     # ------------------------------------------------------------------ goals
     def poll_goals(self, deadline_ns: int, force: bool = False) -> int:

@@ -3,7 +3,8 @@
 Outgoing: :func:`joint_state`, :func:`point_stamped`, :func:`pose_stamped`, :func:`zmp_markers`,
 :func:`diagnostic_array`. Incoming, validated (a bad message raises
 :class:`~bcr_hop_planner.exceptions.ConfigError` naming the bad value):
-:func:`com_state_from_odometry`, :func:`goal_from_pose_stamped`, :func:`goals_from_pose_array`.
+:func:`com_state_from_odometry`, :func:`goal_from_pose_stamped`, :func:`goals_from_pose_array`,
+:func:`foot_pose_from_pose_stamped`, :func:`sole_force_from_wrench`.
 Stamps are integer nanoseconds of the node clock (``0`` in an incoming stamp means "now").
 The marker ``ns``/``id`` scheme is documented in ``msg_docs/zmp_markers.md``.
 """
@@ -26,7 +27,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from rclpy.serialization import serialize_message
 
-from bcr_hop_planner.planning.config import ComState, HopGoal
+from bcr_hop_planner.planning.config import ComState, FootPose, HopGoal
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.ros.raw_messages import (  # noqa: F401 - the stamp limits, used here too
     MarkerPairTemplate, MAX_STAMP_NS, NS_PER_S, stamp_values)
@@ -342,6 +343,35 @@ def com_state_from_odometry(msg: Odometry, world_frame: str) -> tuple[ComState, 
     position = _finite3('com_state position', p.x, p.y, p.z)
     velocity = _finite3('com_state velocity', v.x, v.y, v.z)
     return ComState(position, velocity), ns_from_time(msg.header.stamp)
+
+
+def foot_pose_from_pose_stamped(msg: PoseStamped, world_frame: str, what: str
+                                ) -> tuple[FootPose, int]:
+    """Return (sole placement, stamp [ns]) of a measured sole pose in the world frame.
+
+    The position is the sole frame's origin (the sole centre, on the ground); the yaw is the
+    heading of the sole's x axis (any roll and pitch are allowed: a measured sole may rock).
+
+    Raises:
+        ConfigError: Another frame, a value that is not finite, a (near) zero quaternion, or a
+            sole x axis within 6 deg of the vertical (no heading).
+    """
+    _check_frame(msg.header.frame_id, world_frame, what)
+    p = msg.pose.position
+    position = _finite3(f'{what} position', p.x, p.y, p.z)
+    o = msg.pose.orientation
+    quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
+    if not np.all(np.isfinite(quat)):
+        raise ConfigError(f'{what} orientation must be finite, got {quat.tolist()}')
+    largest = float(np.max(np.abs(quat)))
+    if largest < 1e-6:
+        raise ConfigError(f'{what} orientation quaternion is zero: {quat.tolist()}')
+    x, y, z, w = quat / largest / float(np.linalg.norm(quat / largest))
+    heading = (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z))  # the x axis in x, y
+    if math.hypot(*heading) < 0.1:
+        raise ConfigError(f'{what} orientation has its x axis (nearly) vertical: no yaw '
+                          f'(quaternion {quat.tolist()})')
+    return FootPose(position, math.atan2(heading[1], heading[0])), ns_from_time(msg.header.stamp)
 
 
 def sole_force_from_wrench(msg: WrenchStamped, sole_frame: str) -> tuple[float, int]:

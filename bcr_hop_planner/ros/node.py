@@ -63,7 +63,7 @@ from bcr_hop_planner.ros.scheduling import (ControlThread, GarbageCollector, Gat
                                             TickTiming)
 
 SUBSCRIPTIONS = ('com_state', 'hop_goal', 'hop_goals', 'robot_description', 'clock',
-                 'left_foot_wrench', 'right_foot_wrench')
+                 'left_foot_wrench', 'right_foot_wrench', 'left_foot_pose', 'right_foot_pose')
 
 
 class HopPlannerNode(Node):
@@ -329,6 +329,7 @@ class HopPlannerNode(Node):
         with self._lock:
             self._intake.poll_com_state()  # wall clock (sim time: callbacks)
             self._intake.poll_wrenches()
+            self._intake.poll_foot_poses()
             out = self.controller.step(self.clock.controller_time(stamp_ns))
         self._publisher.publish(out, stamp_ns)
         self.ticks += 1
@@ -349,6 +350,7 @@ class HopPlannerNode(Node):
             'ticks': self.ticks, 'ticks_from_lookahead': self.controller.lookahead_hits,
             'lookahead': 'off' if self._lookahead is None else self._lookahead.state,
             'gc_collections': '/'.join(str(n) for n in self.gc_collections),
+            'foot_poses_refused': self._intake.foot_poses_refused,
             'ticks_late': self._timing.late_ticks, 'ticks_skipped': self.ticks_skipped,
             'control_rate_hz': self._rate, 'sim_time': self.use_sim_time,
             **self.timing_summary()})

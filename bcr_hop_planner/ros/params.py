@@ -182,6 +182,13 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('com_state_max_deviation_m', 0.15, 'm', 'a COM estimate farther than this from '
               'the COM reference is implausible and ignored (counted in diagnostics)',
               0.001, 10.0),
+    ParamSpec('foot_pose_timeout_s', 0.1, 's', 'age after which a measured sole pose '
+              '(left_foot_pose, right_foot_pose) is stale; each hop is planned from the '
+              'measured take-off soles while both are fresh, else from the reference soles '
+              "(the previous plan's landing)", 0.001, 60.0),
+    ParamSpec('foot_pose_max_deviation_m', 0.05, 'm', 'a measured sole pose farther than this '
+              '(horizontally) from the sole reference is implausible and ignored (counted in '
+              'diagnostics)', 0.001, 10.0),
     ParamSpec('goal_queue_size', 16, '-', 'maximum queued goals; the newest is rejected when '
               'full', 1, 1000, True),
     ParamSpec('limit_output', True, '-', 'pass every IK output through the safety '
@@ -330,7 +337,10 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
                                   limit_output=bool(merged['limit_output']),
                                   com_state_max_deviation_m=float(
                                       merged['com_state_max_deviation_m']),
-                                  plan_ahead_s=float(merged['plan_ahead_s']))
+                                  plan_ahead_s=float(merged['plan_ahead_s']),
+                                  foot_pose_timeout_s=float(merged['foot_pose_timeout_s']),
+                                  foot_pose_max_deviation_m=float(
+                                      merged['foot_pose_max_deviation_m']))
     ik_weights = IkWeights(**{spec.name[len(IK_PREFIX):]: merged[spec.name]
                               for spec in IK_SPECS})
     world_frame = str(merged['world_frame'])

@@ -5,13 +5,16 @@ process on a private ``rclpy.Context``; a driver node on the same executor plays
 
 1. at tick ``k`` (sim time ``t_k = t0 + k dt``) it publishes the simulator's COM estimate
    (whole-body COM position and velocity, ``nav_msgs/Odometry`` on ``com_state``, stamped
-   ``t_k``) and waits until the node has taken it in (``node.received_counts``);
+   ``t_k``) and the soles' measured poses (the sole boxes' bottom-face centres and
+   orientations, ``geometry_msgs/PoseStamped`` on ``left_foot_pose`` / ``right_foot_pose``,
+   world frame), and waits until the node has taken them in (``node.received_counts``);
 2. it publishes ``/clock = t_k`` and waits for the node's ``joint_states`` and ``base_pose``
    stamped ``t_k``;
 3. it tracks that reference (PD + inverse-dynamics feed-forward, the same tracker as the
    in-process loop) for one control period of physics, then moves on to ``k + 1``.
 
-So each hop is planned by the node from the measured state, and the simulation runs as fast
+So each hop is planned by the node from the measured state (COM and take-off soles), and the
+simulation runs as fast
 as the node and the physics allow. Goals go to ``hop_goals`` (``geometry_msgs/PoseArray``)
 as the robot consumes them (at most ``GOAL_WINDOW`` ahead; the node chains them without
 stopping), in batches split at each push: the goals before a push, then the push while the
@@ -76,6 +79,12 @@ class _Driver:
         self.sole_frames = {'left': loop.robot.config.left_sole_frame,
                             'right': loop.robot.config.right_sole_frame}
         self.publish_wrenches = True
+        # the soles' measured poses (a kinematic estimator on a robot), world frame
+        self.pub_foot_poses = {side: driver.create_publisher(PoseStamped, f'{side}_foot_pose',
+                                                             qos_profile_sensor_data)
+                               for side in ('left', 'right')}
+        self.publish_foot_poses = True
+        self._foot_pose_msgs = {side: PoseStamped() for side in ('left', 'right')}
         self.pub_goals = driver.create_publisher(
             PoseArray, 'hop_goals', QoSProfile(depth=16, reliability=ReliabilityPolicy.RELIABLE))
         self.joint_states: dict[int, JointState] = {}
@@ -162,6 +171,8 @@ class _Driver:
         self.pub_com.publish(odometry)
         self.spin_until(lambda: self.node.received_counts['com_state'] > received,
                         'com_state')
+        if self.publish_foot_poses:
+            self.publish_sole_poses(stamp)
         if self.publish_wrenches:
             for side, wrench in zip(('left', 'right'),
                                     self.loop.sim.sole_wrenches(self.loop.data)):
@@ -182,6 +193,29 @@ class _Driver:
             raise BcrError(f'ROS sim: the node ran {len(self.outputs) - n_outputs} ticks for '
                            f'a /clock step of {count} ticks at tick {k}')
         return self.outputs[n_outputs:]
+
+    def publish_sole_poses(self, stamp: int) -> None:
+        """Publish the soles' measured poses stamped ``stamp`` [ns]; wait until taken in."""
+        import mujoco
+
+        from bcr_hop_planner.ros import messages as ros_messages
+        sim, data = self.loop.sim, self.loop.data
+        quaternion = np.zeros(4)
+        for side, geom_id in zip(('left', 'right'), sim.sole_geom_ids):
+            rotation = data.geom_xmat[geom_id].reshape(3, 3)
+            bottom = data.geom_xpos[geom_id] - rotation[:, 2] * 0.5 * sim.config.sole_thickness
+            mujoco.mju_mat2Quat(quaternion, data.geom_xmat[geom_id])  # w, x, y, z
+            msg = self._foot_pose_msgs[side]
+            msg.header = ros_messages.header(stamp, self.frame)
+            position, orientation = msg.pose.position, msg.pose.orientation
+            position.x, position.y, position.z = (float(v) for v in bottom)
+            orientation.w, orientation.x, orientation.y, orientation.z = (
+                float(v) for v in quaternion)
+            topic = f'{side}_foot_pose'
+            received = self.node.received_counts[topic]
+            self.pub_foot_poses[side].publish(msg)
+            self.spin_until(lambda topic=topic, received=received:
+                            self.node.received_counts[topic] > received, topic)
 
     def reference_configuration(self, stamp: int) -> np.ndarray:
         """Full pinocchio configuration from the node's base_pose + joint_states at ``stamp``."""
@@ -209,7 +243,7 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
                 settle_time: float = 0.3, frame_rate_hz: float = 0.0, on_frame=None,
                 timeout: float = 120.0, node_ik_weights='sim',
                 message_timeout: float = 10.0, clock_step_ticks: int = 5,
-                contact_sensing: bool = False) -> SimResult:
+                contact_sensing: bool = False, foot_poses: bool = True) -> SimResult:
     """Hop the simulated robot through ``goals`` with the ROS planner node in the loop.
 
     Args:
@@ -232,6 +266,10 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
         contact_sensing: Publish the soles' wrenches (MuJoCo's contact forces) on
             ``left_foot_wrench`` / ``right_foot_wrench`` with each COM estimate, so that the
             node lands on the measured touchdown; False: the node runs on timing alone.
+        foot_poses: Publish the soles' measured poses on ``left_foot_pose`` /
+            ``right_foot_pose`` with each COM estimate, so that the node plans each hop from
+            the measured take-off soles; False: from its reference soles (the planned
+            landings).
 
     Returns:
         The per-hop metrics and the acceptance verdict (as :func:`run_closed_loop`).
@@ -281,6 +319,7 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
                              frame_rate_hz=frame_rate_hz, on_frame=on_frame)
         driver = _Driver(context, node, loop, config.world_frame, rate, message_timeout)
         driver.publish_wrenches = bool(contact_sensing)
+        driver.publish_foot_poses = bool(foot_poses)
         driver.wait_for_discovery()
         result = _lockstep(driver, loop, goals, params, pushes, settle_time, began, timeout,
                            clock_step_ticks)
