@@ -8,10 +8,11 @@ bcr_hop_planner.control.lookahead``, talking over a socket pair): the child rebu
 its URDF text and re-plans each hop from the plan's own inputs (``plan_from_inputs`` of
 :mod:`~bcr_hop_planner.control.footholds` is a pure function), so only small messages cross.
 With a real-time node the child runs at SCHED_FIFO below the control thread, else at
-SCHED_BATCH, so that waking it up never preempts the control thread (see ``_set_scheduler``; when it falls behind, the ticks compute their IK themselves). The
-controller uses an entry only when its inputs are exactly the tick's (see
-``HopController.lookahead_request``); the child computes with the same code and libraries,
-and a test checks that the outputs are bit-identical with and without it.
+SCHED_BATCH, so that waking it up never preempts the control thread (see ``_set_scheduler``;
+when it falls behind, the ticks compute their IK themselves). The controller uses an entry
+only when its inputs are exactly the tick's (see ``HopController.lookahead_request``); the
+child computes with the same code and libraries, and a test checks that the outputs are
+bit-identical with and without it.
 
 No ROS here: the node owns one :class:`LookaheadProcess` in wall-clock mode.
 """
