@@ -1,9 +1,11 @@
 """Benchmark: plan one hop end to end (vertical, x, y, RKG, correction), and HopPlan.sample.
 
-Run: ``.venv/bin/python benchmarks/bench_plan.py [--n 1000]``. Prints the median and p99 of
-1000 plans per variant, side by side, with ratios to the default variant, then the cost of
-``HopPlan.sample(t)`` (which the node calls at 1 kHz). Goal: default plan median <= 1 ms,
-sample < 50 us, a far goal (auto timing) <= 10 ms, a rejection <= 50 ms.
+Run: ``.venv/bin/python benchmarks/bench_plan.py [--n 1000] [--margin-rounds 20]``. Prints
+the median and p99 of 1000 plans per variant, side by side, with ratios to the default
+variant, then the plan time of the demo sequence's hops with ``fz_margin`` 0.5, 3, 4 and 5
+m/s^2, the vertical profile's bounded bump problem solved by the active set (now) and by OSQP
+(before), then the cost of ``HopPlan.sample(t)`` (which the node calls at 1 kHz). Goal: default
+plan median <= 1 ms, sample < 50 us, a far goal (auto timing) <= 10 ms, a rejection <= 50 ms.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import argparse
 import gc
 import time
+from unittest import mock
 
 import numpy as np
 
@@ -18,7 +21,11 @@ from bcr_hop_planner.planning.config import (
     ComState, HopGoal, HopParams, StartState, standing_start,
 )
 from bcr_hop_planner.exceptions import InfeasibleGoal
-from bcr_hop_planner.planning.planner import plan_hop
+from bcr_hop_planner.planning import vertical
+from bcr_hop_planner.planning.planner import plan_hop, plan_sequence
+from bcr_hop_planner.ros.demo import DEFAULT_SEQUENCE
+
+MARGINS = (0.5, 3.0, 4.0, 5.0)  # fz_margin of the demo-sequence table [m/s^2]
 
 
 def _time_calls(fn, n: int) -> np.ndarray:
@@ -35,10 +42,61 @@ def _time_calls(fn, n: int) -> np.ndarray:
     return out * 1e-6  # [ms]
 
 
+def bench_margins(rounds: int) -> None:
+    """Plan time of the demo sequence's hops per fz_margin, active set against OSQP.
+
+    Each hop is planned from the state in which the previous one ended (``plan_sequence``), as
+    the node chains them; every (margin, solver, hop) is timed ``rounds`` times, interleaved.
+    """
+    goals = [HopGoal(np.array([t.x, t.y]), yaw=t.yaw) for t in DEFAULT_SEQUENCE]
+    solvers = (('active set', vertical._bump_solve), ('OSQP', vertical.bump_solve_osqp))
+    cases = []
+    for margin in MARGINS:
+        params = HopParams(fz_margin=margin)
+        plans = plan_sequence(standing_start(), goals, params)
+        cases.append((margin, params, [(plan.start, goal) for plan, goal in zip(plans, goals)]))
+    calls = {}
+    solved = vertical._bump_solve
+
+    def counted(*args):
+        calls[key] = calls.get(key, 0) + 1
+        return solved(*args)
+    for margin, params, hops in cases:  # warm up, and count the bounded solves of one pass
+        key = margin
+        with mock.patch.object(vertical, '_bump_solve', counted):
+            for start, goal in hops:
+                plan_hop(start, goal, params)
+    times = {(margin, name): [] for margin, _, _ in cases for name, _ in solvers}
+    gc.disable()
+    try:
+        for _ in range(rounds):
+            for margin, params, hops in cases:
+                for name, solver in solvers:
+                    with mock.patch.object(vertical, '_bump_solve', solver):
+                        for start, goal in hops:
+                            t0 = time.perf_counter_ns()
+                            plan_hop(start, goal, params)
+                            times[margin, name].append(time.perf_counter_ns() - t0)
+    finally:
+        gc.enable()
+    print(f'\nthe demo sequence: {len(goals)} hops (plan_sequence from standing), {rounds} '
+          f'rounds, times in ms; "QP solves" = bounded bump solves in one pass of the hops')
+    print(f'{"fz_margin":>9s} {"QP solves":>9s} {"solver":>10s} {"median":>8s} {"p90":>8s} '
+          f'{"max":>8s}')
+    for margin, _, _ in cases:
+        for name, _ in solvers:
+            row = np.array(times[margin, name]) * 1e-6
+            print(f'{margin:9.1f} {calls.get(margin, 0):9d} {name:>10s} '
+                  f'{float(np.median(row)):8.3f} {float(np.percentile(row, 90)):8.3f} '
+                  f'{float(np.max(row)):8.3f}')
+
+
 def main() -> None:
     """Run every variant and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--n', type=int, default=1000, help='plans per variant (default 1000)')
+    parser.add_argument('--margin-rounds', type=int, default=20,
+                        help='rounds of the fz_margin table (default 20)')
     args = parser.parse_args()
     start = standing_start()
     goal = HopGoal(np.array([0.05, 0.0]))
@@ -90,6 +148,7 @@ def main() -> None:
         median = float(np.median(row))
         print(f'{name:38s} {median:8.3f} {float(np.percentile(row, 99)):8.3f} '
               f'{median / reference:7.2f}')
+    bench_margins(args.margin_rounds)
     rejected = HopGoal(np.array([0.27, 0.0]))  # beyond the reach from 0.2 m/s backward
 
     def reject():

@@ -11,8 +11,10 @@ Flight (T1, T2) is ballistic (eq. 9-12). Two profiles for the support phases:
   four bumps ``s^3 (h - s)^3 (s/h)^j``, j = 0..3, which leave those six values untouched. The
   bumps make u = z'' + g as flat as possible (least squares on the grid: a flat u keeps
   w^2(t) near the constant omega of the BCR closed form). The force bound below is verified
-  on ``_N_VERIFY`` points per phase; if it fails, the same objective is minimised by a QP
-  (OSQP) with the bound as constraints, sampled, with a growing safety, and verified again.
+  on ``_N_VERIFY`` points per phase; if it fails, the same objective is minimised with the
+  bound as constraints, sampled, with a growing safety, and verified again: a least squares
+  in 4 unknowns with about 200 inequalities, solved exactly by a dual active-set method
+  (:func:`least_squares_above`, tens of microseconds; OSQP took milliseconds).
 
 Force bound of the default profile (``u = z'' + g``, proportional to the vertical ground force):
 ``u(t) >= fz_margin * min(1, d(t) / (fz_window * h))`` where ``d(t)`` is the time to the nearest
@@ -297,8 +299,9 @@ def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: 
     ``coeffs`` is the quintic meeting the six boundary values; the bumps (which leave them
     untouched) are chosen to make u = z'' + g as constant as possible (least squares on the
     grid), which keeps w^2(t) close to the constant omega of the BCR closed form. The bound is
-    verified on a grid of ``_N_VERIFY`` intervals; if it fails, a QP (OSQP) with the same
-    objective and the bound sampled on every 5th point (plus a growing safety) is solved.
+    verified on a grid of ``_N_VERIFY`` intervals; if it fails, the QP with the same
+    objective and the bound sampled on every 5th point (plus a growing safety) is solved
+    (:func:`_bump_solve`, the dual active set).
 
     Raises:
         InfeasibleGoal: No profile of this family meets the force bound.
@@ -325,7 +328,7 @@ def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: 
     free = np.max(np.abs(phi_sub), axis=1) > 1e-9  # the bump cannot change u at the ends
     for safety in (0.01, 0.05, 0.2):
         rhs = bound[sub] - u_q[sub] + safety * max(params.fz_margin, 0.1) * relative
-        d = _bump_qp(phi_sub[free], rhs[free], phi_sub.T @ phi_sub, phi_sub.T @ dev[sub])
+        d = _bump_solve(h, free, rhs, dev[sub])
         if d is None:
             break
         u = u_q + phi @ d
@@ -342,9 +345,13 @@ def _enforce_bound(coeffs: tuple[float, ...], t_start: float, h: float, params: 
         condition='fz_margin', amount=violation)
 
 
-def _bump_qp(phi: np.ndarray, rhs: np.ndarray, p_mat: np.ndarray,
-             q_vec: np.ndarray) -> np.ndarray | None:
-    """Minimise 1/2 d^T P d + q^T d subject to phi d >= rhs (OSQP), or None if infeasible."""
+def bump_qp_osqp(phi: np.ndarray, rhs: np.ndarray, p_mat: np.ndarray,
+                 q_vec: np.ndarray) -> np.ndarray | None:
+    """Minimise 1/2 d^T P d + q^T d subject to phi d >= rhs (OSQP), or None if infeasible.
+
+    The solver the bounded bump problem used before :func:`least_squares_above`; kept as the
+    reference that the tests and ``benchmarks/bench_plan.py`` compare it with.
+    """
     from scipy import sparse
 
     col = np.linalg.norm(phi, axis=0)
@@ -369,6 +376,113 @@ def _bump_qp(phi: np.ndarray, rhs: np.ndarray, p_mat: np.ndarray,
         if np.all(np.isfinite(d)) and np.all(phi @ d >= rhs - 1e-7):
             return d
     return None
+
+
+def least_squares_above(target: np.ndarray, a_mat: np.ndarray, b: np.ndarray,
+                        tol: float = 1e-10,
+                        max_iterations: int = 100) -> np.ndarray | None:
+    """Minimise ``1/2 |y - target|^2`` subject to ``A y >= b``: a dual active-set method.
+
+    Goldfarb and Idnani (1983) with the identity Hessian, for a few unknowns and many
+    constraints: start at the unconstrained minimum ``target``, take the most violated
+    constraint, step in the primal variables (along its normal projected on the null space of
+    the active normals) and in the multipliers, drop an active constraint whose multiplier
+    would turn negative, and repeat until every constraint holds within ``tol``. Each iterate
+    is the optimum over the constraints taken so far, so the method needs no feasible start
+    and proves infeasibility exactly; the working set stays linearly independent (at most
+    ``target.size`` rows), so each iteration is a least squares of that size.
+
+    Args:
+        target: Unconstrained minimum (n,).
+        a_mat: Constraint normals (m, n).
+        b: Lower bounds (m,).
+        tol: Feasibility tolerance, in the units of ``b``.
+        max_iterations: Bound on the primal and dual steps together.
+
+    Returns:
+        The minimiser, or None if the constraints are infeasible (or if round-off made the
+        method exceed ``max_iterations``).
+    """
+    y = np.array(target, dtype=float)
+    active: list[int] = []
+    multipliers = np.zeros(0)
+    steps = 0
+    while steps < max_iterations:
+        slack = a_mat @ y - b
+        added = int(np.argmin(slack))
+        if slack[added] >= -tol:
+            return y
+        normal = a_mat[added]
+        dual = np.append(multipliers, 0.0)  # the active rows' multipliers, then the new one
+        while steps < max_iterations:
+            steps += 1
+            if active:
+                normals = a_mat[active].T  # (n, k)
+                r = np.linalg.lstsq(normals, normal, rcond=None)[0]
+                z = normal - normals @ r
+            else:
+                r = np.zeros(0)
+                z = normal
+            t_dual, drop = math.inf, -1
+            for j in np.flatnonzero(r > 0.0):
+                if dual[j] / r[j] < t_dual:
+                    t_dual, drop = dual[j] / r[j], int(j)
+            curvature = float(z @ normal)
+            t_primal = math.inf
+            if curvature > 1e-14 * float(normal @ normal):
+                t_primal = max(0.0, float(b[added] - normal @ y)) / curvature
+            step = min(t_dual, t_primal)
+            if math.isinf(step):
+                return None  # the new constraint contradicts the active ones
+            if not math.isinf(t_primal):
+                y = y + step * z
+            dual[:-1] -= step * r
+            dual[-1] += step
+            if t_primal <= t_dual:
+                active.append(added)
+                multipliers = dual
+                break
+            del active[drop]
+            dual = np.delete(dual, drop)
+    return None
+
+
+@functools.lru_cache(maxsize=64)
+def _bump_samples(h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bumps' z'' on the QP's samples (every ``_N_VERIFY // _N_CHECK``), and its thin QR."""
+    phi = _bump_basis(h, _N_VERIFY, _BUMP_DEGREE)[1][::_N_VERIFY // _N_CHECK]
+    q_mat, r_mat = np.linalg.qr(phi)
+    for array in (q_mat, r_mat):
+        array.setflags(write=False)
+    return phi, q_mat, r_mat
+
+
+def _bump_solve(h: float, free: np.ndarray, rhs: np.ndarray,
+                dev: np.ndarray) -> np.ndarray | None:
+    """Bumps d minimising ``|phi d + dev|^2`` with ``phi d >= rhs`` on the rows ``free``.
+
+    ``phi`` holds the bumps' z'' on the QP's samples of a phase of ``h`` seconds. With
+    ``phi = Q R`` and ``y = R d`` the objective is ``|y + Q^T dev|^2`` (plus a constant) and
+    the constraints ``Q y >= rhs``: :func:`least_squares_above` in y.
+
+    Returns:
+        d (4,), or None if no bumps meet the constraints.
+    """
+    phi, q_mat, r_mat = _bump_samples(h)
+    y = least_squares_above(-(q_mat.T @ dev), q_mat[free], rhs[free])
+    if y is None:
+        return None
+    d = np.linalg.solve(r_mat, y)
+    if not np.all(np.isfinite(d)) or not np.all(phi[free] @ d >= rhs[free] - 1e-7):
+        return None
+    return d
+
+
+def bump_solve_osqp(h: float, free: np.ndarray, rhs: np.ndarray,
+                    dev: np.ndarray) -> np.ndarray | None:
+    """:func:`_bump_solve` by OSQP (the solver before the active set): the reference."""
+    phi = _bump_samples(h)[0]
+    return bump_qp_osqp(phi[free], rhs[free], phi.T @ phi, phi.T @ dev)
 
 
 def plan_landing_vertical(z_touchdown: float, vz_touchdown: float, z_end: float, h: float,
