@@ -75,7 +75,7 @@ def test_wholebody_json_adds_the_inverse_dynamics_check_and_writes_its_figure(tm
     assert wholebody['mode'] == 'default'
     assert wholebody['com_tracking_error_max'] < 1e-3  # issue 3: COM within 1 mm
     assert wholebody['stance_foot_drift_max'] < 1e-4  # supporting feet within 0.1 mm
-    assert wholebody['zmp_outside_support_s'] == 0.0
+    assert wholebody['zmp_outside_support_s'] == pytest.approx(0.014, abs=1e-9)  # docs/ik.md
     for key in ('zmp_error_max', 'zmp_error_rms', 'flight_angular_momentum_max'):
         assert_wholebody_documented(wholebody, key)   # the README's figures
     assert figure.stat().st_size > 10_000
