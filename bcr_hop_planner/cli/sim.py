@@ -72,8 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='write an animated GIF (MUJOCO_GL=egl offscreen) to PATH')
     parser.add_argument('--no-ros', action='store_true',
                         help='call the planner and the IK directly instead of the ROS node')
-    parser.add_argument('--timeout', type=float, default=120.0,
-                        help='ROS mode: wall-clock budget for the whole run [s]')
+    parser.add_argument('--timeout', type=float, default=None,
+                        help='ROS mode: wall-clock budget for the whole run [s] (default: '
+                             '120 s plus 10 s per hop, so that long runs on a loaded machine '
+                             'finish: --hops 100 took 2 min for 92 hops at load 4)')
     parser.add_argument('--clock-step', type=int, default=5,
                         help='ROS mode: control ticks per /clock step (1: per-tick lockstep)')
     parser.add_argument('--params-file', metavar='YAML', default=None,
@@ -233,7 +235,9 @@ def run(args: argparse.Namespace) -> int:
             weights = _sim_weights(setup)
             extra = {'node_parameters': setup['values'], 'sim_config': setup['sim_config']}
         result = run_ros_sim(goals, pushes=pushes, frame_rate_hz=frame_rate,
-                             timeout=args.timeout, clock_step_ticks=args.clock_step,
+                             timeout=(args.timeout if args.timeout is not None
+                                      else 120.0 + 10.0 * len(goals)),
+                             clock_step_ticks=args.clock_step,
                              node_ik_weights=weights, contact_sensing=args.contact, **extra)
         mode = 'ROS planner node (sim-time lockstep on /clock)'
     wall = time.perf_counter() - wall_start
