@@ -23,17 +23,12 @@
       x: 0.0  # [m] initial feet midpoint x in the world frame
       y: 0.0  # [m] initial feet midpoint y in the world frame
       yaw: 0.0  # [rad] initial feet yaw
-      com_height: 0.26  # [m] initial standing COM height above the ground; 0 = derived: the COM height at robot.reference_posture
+      com_height: 0.26  # [m] initial standing COM height above the ground
     robot:
       left_sole_frame: 'l_sole'  # [-] frame at the centre of the left sole, z up, on the ground
       right_sole_frame: 'r_sole'  # [-] frame at the centre of the right sole
       trunk_frame: 'torso'  # [-] frame whose attitude the trunk task keeps upright
       characteristic_length: 0.0  # [m] l of the IK weights (eq. 25), e.g. the robot's height; 0 = derived from the URDF (height of the upright robot)
-      left_sole_parent: ''  # [-] for a URDF without sole frames: the frame (e.g. the ankle link) on which robot.left_sole_frame is added at robot.sole_offset_xyz; '' = the URDF has the sole frames
-      right_sole_parent: ''  # [-] the same for robot.right_sole_frame
-      sole_offset_xyz: [0.0, 0.0, 0.0]  # [m] position of the added left sole frame in its parent (the right one: y negated); the sole centre, on the sole plane
-      reference_posture: ''  # [rad] standing posture, 'joint: angle, ...' (joints not named: 0); '' = every joint a quarter of the way from 0 to the middle of its range
-      locked_joints: ''  # [rad] 'joint: angle, ...': joints held fixed at that angle (made fixed in the URDF: not planned, not published)
     hop:
       T1: 0.2  # [s] Lift-off time, >= MIN_PHASE_DURATION (0.01 s)
       T2: 0.3  # [s] Landing time, >= T1 + MIN_PHASE_DURATION
