@@ -45,6 +45,8 @@
       landing_correction: true  # [-] Iterate the plan so that the re-integrated COM ends on the goal
       rkg_steps_per_phase: 100  # [-] Runge-Kutta-Gill steps in each support phase (eq. 4 re-integration)
       fz_window: 0.25  # [-] Fraction of each support phase, next to lift-off/landing, over which the default profile's bound on z'' + g ramps linearly from 0 to fz_margin, in (0, 1)
+      liftoff_force: 0.0  # [m/s^2] Default vertical profile: z'' + g just before lift-off, >= 0. 0 (the default) ramps the vertical ground force down to zero at T1 (z is C2 there); a positive value ends the take-off push with a force step (z stays C1)
+      touchdown_force: 0.0  # [m/s^2] Default vertical profile: z'' + g just after landing, >= 0. 0 (the default) ramps the force up from zero after T2 (C2); a positive value starts the landing support with a force step, as an impact does (C1): the reference legs then retract as touchdown_force s^2 / 2 after T2 instead of c s^3 / 6, which closes a touchdown that comes late sooner
       max_hop_distance: 0.06  # [m] Largest horizontal distance between the take-off and landing feet midpoints, > 0. The default is the planner's reach for the shipped robot, its leg from hip to sole (robot.hop_bounds.hop_bounds). The node ships 0.06 m (hop.max_hop_distance): what the robot executes in MuJoCo (bcr-hop sim --goals, 2026-12-21: 0.06 m lands within the sim's criteria forward and sideways; with max_hop_distance 0.28 and fz_margin 5, 0.07 m forward tilted the trunk 21 deg, 0.08 m 23.5 deg, 0.10 m 28 deg, and 0.15 m fell)
       max_yaw_change: 0.8  # [rad] Largest change of foot yaw in one hop, > 0
       max_ground_change: 0.05  # [m] Largest height difference between take-off and landing ground, >= 0

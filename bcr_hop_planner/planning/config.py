@@ -29,6 +29,7 @@ MIN_PHASE_DURATION = 0.01  # [s] shortest support or flight phase accepted
 _UPPER_BOUNDS = {
     'T1': 5.0, 'T2': 5.0, 'T': 10.0, 'z1': 3.0, 'z2': 3.0, 'zT': 3.0, 'beta': 50.0,
     'lift_height': 1.0, 'gravity': 50.0, 'zmp_margin': 0.2, 'fz_margin': 50.0,
+    'liftoff_force': 50.0, 'touchdown_force': 50.0,
     'max_hop_distance': 10.0, 'max_yaw_change': 2.0 * math.pi, 'max_ground_change': 2.0,
     'end_tolerance': 1.0, 'end_velocity_tolerance': 10.0, 'reference_blend': 5.0,
     'reference_blend_max_offset': 1.0, 'reference_blend_max_velocity': 10.0,
@@ -103,6 +104,14 @@ class HopParams:
         fz_window: Fraction of each support phase, next to lift-off/landing, over which the
             default profile's bound on z'' + g ramps linearly from 0 to ``fz_margin`` [-],
             in (0, 1).
+        liftoff_force: Default vertical profile: z'' + g just before lift-off [m/s^2], >= 0.
+            0 (the default) ramps the vertical ground force down to zero at T1 (z is C2 there);
+            a positive value ends the take-off push with a force step (z stays C1).
+        touchdown_force: Default vertical profile: z'' + g just after landing [m/s^2], >= 0.
+            0 (the default) ramps the force up from zero after T2 (C2); a positive value
+            starts the landing support with a force step, as an impact does (C1): the
+            reference legs then retract as ``touchdown_force s^2 / 2`` after T2 instead of
+            ``c s^3 / 6``, which closes a touchdown that comes late sooner.
         max_hop_distance: Largest horizontal distance between the take-off and landing feet
             midpoints [m], > 0. The default is the planner's reach for the shipped robot, its
             leg from hip to sole (``robot.hop_bounds.hop_bounds``). The node ships 0.06 m
@@ -160,6 +169,8 @@ class HopParams:
     landing_correction: bool = True
     rkg_steps_per_phase: int = 100
     fz_window: float = 0.25
+    liftoff_force: float = 0.0
+    touchdown_force: float = 0.0
     max_hop_distance: float = 0.28
     max_yaw_change: float = 0.8
     max_ground_change: float = 0.05
@@ -179,7 +190,8 @@ class HopParams:
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
         for name in ('T1', 'T2', 'T', 'z1', 'z2', 'zT', 'beta', 'lift_height', 'gravity',
-                     'zmp_margin', 'fz_margin', 'fz_window', 'max_hop_distance',
+                     'zmp_margin', 'fz_margin', 'fz_window', 'liftoff_force',
+                     'touchdown_force', 'max_hop_distance',
                      'max_yaw_change', 'max_ground_change', 'end_tolerance',
                      'end_velocity_tolerance', 'reference_blend', 'reference_blend_max_offset',
                      'reference_blend_max_velocity', 'max_takeoff_duration',
@@ -235,6 +247,10 @@ class HopParams:
             raise ConfigError(f'zmp_margin must be >= 0 m, got zmp_margin={self.zmp_margin}')
         if self.fz_margin < 0.0:
             raise ConfigError(f'fz_margin must be >= 0 m/s^2, got fz_margin={self.fz_margin}')
+        for name in ('liftoff_force', 'touchdown_force'):
+            if getattr(self, name) < 0.0:
+                raise ConfigError(f"{name} (z'' + g at the phase end) must be >= 0 m/s^2 (the "
+                                  f'ground cannot pull), got {name}={getattr(self, name)}')
         if not 0.0 < self.fz_window < 1.0:
             raise ConfigError(f'fz_window must be in (0, 1), got fz_window={self.fz_window}')
         if self.max_hop_distance <= 0.0:

@@ -236,8 +236,8 @@ def plan_vertical(z0: float, vz0: float, az0: float, params: HopParams,
                 f'the measured start acceleration az0={az0} m/s^2 is below -g={-g}: the feet '
                 f"would already pull (z'' + g = {u0})", condition='start_acceleration',
                 amount=-u0)
-        c1 = quintic_hermite(z0, vz0, az0, z1, vz1, -g, h1)
-        c3 = quintic_hermite(z2, vz2, -g, zT, vzT, 0.0, h3)
+        c1 = quintic_hermite(z0, vz0, az0, z1, vz1, params.liftoff_force - g, h1)
+        c3 = quintic_hermite(z2, vz2, params.touchdown_force - g, zT, vzT, 0.0, h3)
         c1, u1 = _enforce_bound(c1, 0.0, h1, params, u0)
         c3, u3 = _enforce_bound(c3, T2, h3, params, u0)
     if params.vertical_mode == 'paper':
@@ -508,5 +508,6 @@ def plan_landing_vertical(z_touchdown: float, vz_touchdown: float, z_end: float,
     Raises:
         InfeasibleGoal: No profile of the family meets the force bound.
     """
-    coeffs = quintic_hermite(z_touchdown, vz_touchdown, -params.gravity, z_end, 0.0, 0.0, h)
+    coeffs = quintic_hermite(z_touchdown, vz_touchdown, params.touchdown_force - params.gravity,
+                             z_end, 0.0, 0.0, h)
     return _enforce_bound(coeffs, h, h, params, 0.0)
