@@ -457,3 +457,24 @@ def standing_start(feet: FootGeometry = FootGeometry(), com_height: float = 0.26
     left, right = goal.foot_poses(feet)
     com = ComState(np.array([*midpoint_in_world, ground_height + com_height]))
     return StartState(com, left, right)
+
+
+#: The hop parameters the node ships (and ``bcr-hop sim`` runs in-process), where they differ
+#: from :class:`HopParams`, whose defaults are the paper's Sec. IV numbers. Measured on the
+#: shipped robot in MuJoCo (``bcr-hop sim --no-ros``, the demo's six hops, docs/sim.md):
+#: lower heights keep the knees bent at lift-off (less joint speed for the same push, so less
+#: leg momentum for the trunk to take: largest tilt 16.4 -> 11.4 deg), a 1 cm foot lift
+#: instead of 2 cm spares the legs an extension-retraction-extension in 0.1 s (whole-body
+#: check of the demo: joint acceleration p99 1,898 -> 1,101 rad/s^2), and a force step at
+#: touchdown shortens the measured flight (+19..24 % -> +14..16.5 % of the plan). The planner
+#: reaches 0.28 m, the shipped robot executes 0.06 m: the node must not accept a goal that
+#: makes the robot fall.
+SHIPPED_HOP_PARAMS: Mapping[str, float] = {
+    'z1': 0.25, 'z2': 0.255, 'zT': 0.25, 'lift_height': 0.01, 'touchdown_force': 30.0,
+    'max_hop_distance': 0.06}
+
+
+def shipped_hop_params() -> HopParams:
+    """Return ``HopParams`` with the node's shipped values (:data:`SHIPPED_HOP_PARAMS`)."""
+    from dataclasses import replace
+    return replace(HopParams(), **SHIPPED_HOP_PARAMS)

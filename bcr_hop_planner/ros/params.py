@@ -23,7 +23,8 @@ from typing import Any, Callable, Iterable, Mapping, Optional
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 
-from bcr_hop_planner.planning.config import FootGeometry, HopParams, StartState, standing_start
+from bcr_hop_planner.planning.config import (FootGeometry, HopParams, SHIPPED_HOP_PARAMS,
+                                            StartState, standing_start)
 from bcr_hop_planner.control.controller import ControllerSettings
 from bcr_hop_planner.exceptions import BcrError, ConfigError
 from bcr_hop_planner.robot.ik import IK_METHODS, IkWeights
@@ -149,10 +150,9 @@ def _attribute_docs(cls: type) -> dict[str, tuple[str, str]]:
     return out
 
 
-#: Where the node's default differs from the dataclass's: the planner reaches 0.28 m (the
-#: leg), the shipped robot executes 0.06 m in MuJoCo (HopParams.max_hop_distance); the node
-#: must not accept a goal that makes the robot fall.
-NODE_DEFAULTS = {'hop.max_hop_distance': 0.06}
+#: Where the node's default differs from the dataclass's (the paper's numbers):
+#: ``planning.config.SHIPPED_HOP_PARAMS``, measured in MuJoCo.
+NODE_DEFAULTS = {'hop.' + name: value for name, value in SHIPPED_HOP_PARAMS.items()}
 
 
 def _dataclass_specs(cls: type, prefix: str,

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from bcr_hop_planner.planning.config import (ComState, FootGeometry, FootPose, HopGoal, HopParams,
-                                    StartState, standing_start)
+                                    StartState, shipped_hop_params, standing_start)
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.sim.mujoco_model import SimConfig, SimModel
 from bcr_hop_planner.sim.monitor import HopMetrics, HopMonitor
@@ -151,7 +151,7 @@ class ClosedLoopSim:
             control periods [N] (a push); zeros normally.
     """
 
-    def __init__(self, params: HopParams = HopParams(), feet: FootGeometry = FootGeometry(),
+    def __init__(self, params: Optional[HopParams] = None, feet: FootGeometry = FootGeometry(),
                  sim_config: SimConfig = SimConfig(), robot=None, ik_weights=None,
                  frame_rate_hz: float = 0.0,
                  on_frame: Optional[Callable[[mujoco.MjData], None]] = None,
@@ -159,7 +159,8 @@ class ClosedLoopSim:
         """Build the robot, stand it on the floor at the origin and settle it.
 
         Args:
-            params: Hop parameters (the planner's).
+            params: Hop parameters (the planner's); None: the node's shipped ones
+                (``planning.config.shipped_hop_params``).
             feet: Sole geometry.
             sim_config: Physics and actuator settings.
             robot: A RobotModel; default: the shipped robot.
@@ -173,6 +174,7 @@ class ClosedLoopSim:
         from bcr_hop_planner.robot.ik import IkWeights, standing_configuration, WeightedIk
         from bcr_hop_planner.robot.model import default_robot
 
+        params = shipped_hop_params() if params is None else params
         if sim_config.gravity != params.gravity:
             raise ConfigError(
                 f'SimConfig.gravity={sim_config.gravity} differs from '
@@ -316,7 +318,7 @@ class ClosedLoopSim:
 
 
 def run_closed_loop(goals: Optional[Sequence[tuple[str, HopGoal]]] = None,
-                    params: HopParams = HopParams(), feet: FootGeometry = FootGeometry(),
+                    params: Optional[HopParams] = None, feet: FootGeometry = FootGeometry(),
                     sim_config: SimConfig = SimConfig(), pushes: Sequence[PushSpec] = (),
                     settle_time: float = 0.3, robot=None, ik_weights=None,
                     frame_rate_hz: float = 0.0,
@@ -325,7 +327,7 @@ def run_closed_loop(goals: Optional[Sequence[tuple[str, HopGoal]]] = None,
 
     Args:
         goals: (name, HopGoal) pairs; default: :func:`demo_goals`.
-        params: Hop parameters of every hop.
+        params: Hop parameters of every hop; None: the node's shipped ones.
         feet: Sole geometry.
         sim_config: Physics and actuator settings.
         pushes: Trunk pushes, each just before the hop it names.
