@@ -33,12 +33,12 @@
       T1: 0.2  # [s] Lift-off time, >= MIN_PHASE_DURATION (0.01 s)
       T2: 0.3  # [s] Landing time, >= T1 + MIN_PHASE_DURATION
       T: 0.5  # [s] End of the hop (end of the landing support phase), >= T2 + MIN_PHASE_DURATION
-      z1: 0.27  # [m] COM height above the take-off ground at lift-off
-      z2: 0.28  # [m] COM height above the landing ground at landing
-      zT: 0.27  # [m] COM height above the landing ground at the end of the hop
+      z1: 0.25  # [m] COM height above the take-off ground at lift-off
+      z2: 0.255  # [m] COM height above the landing ground at landing
+      zT: 0.25  # [m] COM height above the landing ground at the end of the hop
       beta: 1.5  # [-] ZMP convergence rate of eq. 13 relative to omega, > 0 and != 1
       q: [1.0, 2.0, 0.2, 0.1]  # [-] Diagonal of the relaxation weight Q of eq. 19 (xZ0, xZT, xT, vT/wT), all > 0
-      lift_height: 0.02  # [m] Foot lift height hK during flight, above the higher ground, >= 0
+      lift_height: 0.01  # [m] Foot lift height hK during flight, above the higher ground, >= 0
       gravity: 9.8  # [m/s^2] Gravity acceleration g, > 0
       zmp_margin: 0.005  # [m] Distance the planned ZMP keeps inside the support polygon, >= 0
       fz_margin: 0.5  # [m/s^2] Minimum of z'' + g away from lift-off and landing in the default vertical profile, >= 0
@@ -48,7 +48,7 @@
       rkg_steps_per_phase: 100  # [-] Runge-Kutta-Gill steps in each support phase (eq. 4 re-integration)
       fz_window: 0.25  # [-] Fraction of each support phase, next to lift-off/landing, over which the default profile's bound on z'' + g ramps linearly from 0 to fz_margin, in (0, 1)
       liftoff_force: 0.0  # [m/s^2] Default vertical profile: z'' + g just before lift-off, >= 0. 0 (the default) ramps the vertical ground force down to zero at T1 (z is C2 there); a positive value ends the take-off push with a force step (z stays C1)
-      touchdown_force: 0.0  # [m/s^2] Default vertical profile: z'' + g just after landing, >= 0. 0 (the default) ramps the force up from zero after T2 (C2); a positive value starts the landing support with a force step, as an impact does (C1): the reference legs then retract as touchdown_force s^2 / 2 after T2 instead of c s^3 / 6, which closes a touchdown that comes late sooner
+      touchdown_force: 30.0  # [m/s^2] Default vertical profile: z'' + g just after landing, >= 0. 0 (the default) ramps the force up from zero after T2 (C2); a positive value starts the landing support with a force step, as an impact does (C1): the reference legs then retract as touchdown_force s^2 / 2 after T2 instead of c s^3 / 6, which closes a touchdown that comes late sooner
       max_hop_distance: 0.06  # [m] Largest horizontal distance between the take-off and landing feet midpoints, > 0. The default is the planner's reach for the shipped robot, its leg from hip to sole (robot.hop_bounds.hop_bounds). The node ships 0.06 m (hop.max_hop_distance): what the robot executes in MuJoCo (bcr-hop sim --goals, 2026-12-21: 0.06 m lands within the sim's criteria forward and sideways; with max_hop_distance 0.28 and fz_margin 5, 0.07 m forward tilted the trunk 21 deg, 0.08 m 23.5 deg, 0.10 m 28 deg, and 0.15 m fell)
       max_yaw_change: 0.8  # [rad] Largest change of foot yaw in one hop, > 0
       max_ground_change: 0.05  # [m] Largest height difference between take-off and landing ground, >= 0
