@@ -15,7 +15,7 @@ from rcl_interfaces.msg import ParameterType
 import yaml
 
 from bcr_hop_planner.ros import params as ros_params
-from bcr_hop_planner.planning.config import FootGeometry, HopParams
+from bcr_hop_planner.planning.config import FootGeometry, HopParams, shipped_hop_params
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.robot.ik import IkWeights
 
@@ -40,14 +40,20 @@ def test_every_dataclass_field_is_a_parameter_with_a_description_and_unit():
             assert spec.default <= descriptor.floating_point_range[0].to_value
 
 
-#: The node's hop defaults: the dataclass's, except what ros_params.NODE_DEFAULTS sets for the
-#: shipped robot (the hops it executes in MuJoCo).
-NODE_HOP_PARAMS = dataclasses.replace(HopParams(), max_hop_distance=0.06)
+#: The node's hop defaults: the dataclass's (the paper's numbers), except what
+#: ros_params.NODE_DEFAULTS sets for the shipped robot (measured in MuJoCo).
+NODE_HOP_PARAMS = dataclasses.replace(HopParams(), z1=0.25, z2=0.255, zT=0.25,
+                                      lift_height=0.01, touchdown_force=30.0,
+                                      max_hop_distance=0.06)
 
 
 def test_defaults_build_the_dataclass_defaults():
-    assert ros_params.NODE_DEFAULTS == {'hop.max_hop_distance': 0.06}
+    assert ros_params.NODE_DEFAULTS == {
+        'hop.z1': 0.25, 'hop.z2': 0.255, 'hop.zT': 0.25, 'hop.lift_height': 0.01,
+        'hop.touchdown_force': 30.0, 'hop.max_hop_distance': 0.06}
+    assert NODE_HOP_PARAMS == shipped_hop_params()
     assert HopParams().max_hop_distance == 0.28  # the planner's reach: the leg
+    assert (HopParams().z1, HopParams().z2, HopParams().zT) == (0.27, 0.28, 0.27)  # Sec. IV
     config = ros_params.config_from_values({})
     assert config.params == NODE_HOP_PARAMS and config.feet == FootGeometry()
     assert config.ik_weights == IkWeights()  # the IK's own defaults, unchanged
