@@ -318,3 +318,64 @@ def test_soles_measured_in_the_air_at_the_launch_are_not_used(robot):
     assert outs[starts[1]].footholds_from == 'reference'  # launched 0.25 s before the end
     assert any('measured soles not used: the hop in flight is in its flight phase' in out.error
                for out in outs)
+
+
+def test_the_lookahead_process_replans_hops_from_measured_soles_bit_identically(robot):
+    """The node's lookahead child re-plans each hop from its inputs, the foothold shift
+    included: the outputs are bit-identical to computing every tick in place."""
+    import time
+
+    from nodeproc import wait_for_lookahead
+    from test_controller import _tick_fingerprint
+
+    from bcr_hop_planner.control.lookahead import LookaheadProcess
+
+    def scenario(controller, feed=None):
+        controller.push_goals([HopGoal(np.array([0.04, 0.0])), HopGoal(np.array([0.08, 0.01])),
+                               HopGoal(np.array([0.08, 0.01]), yaw=0.2)])
+        outs = []
+        for k in range(170):
+            if outs:  # the soles measured 1.5 mm off the sole targets, turned by 5 mrad
+                sample = outs[-1].sample
+                for side, transform in (('left', sample.transform_left_sole_to_world),
+                                        ('right', sample.transform_right_sole_to_world)):
+                    controller.push_foot_pose(side, FootPose(
+                        transform[:3, 3] + [0.0015, -0.001, 0.0], yaw_of(transform) + 0.005),
+                        k * DT)
+                controller.push_com_estimate(ComState(
+                    sample.com_position_in_world + [0.0015, -0.001, 0.0],
+                    sample.com_velocity_in_world), k * DT)
+            outs.append(controller.step(k * DT))
+            if feed is not None:
+                feed(controller, k)
+        assert sum(out.new_plan for out in outs) == 3
+        assert all(out.footholds_from == 'measured' for out in outs[60:])
+        assert all(isinstance(out.plan, FootholdPlan) for out in outs[60:] if out.plan)
+        return outs
+
+    process = LookaheadProcess(HopController(robot)._ik_weights)
+    wait_for_lookahead(process)
+
+    def feed(controller, k):
+        for _ in range(50):
+            entries = process.poll()
+            if entries is not None or not process.busy:
+                break
+            time.sleep(0.01)
+        if entries:
+            controller.add_lookahead(entries)
+        if not process.busy:
+            request = controller.lookahead_request(
+                [(k + 1 + controller.lookahead_depth + i) * DT for i in range(20)])
+            if request is not None:
+                process.submit(request, controller.robot)
+
+    settings = ControllerSettings(RATE_HZ, plan_ahead_s=0.05)
+    try:
+        plain = scenario(HopController(robot, settings=settings))
+        ahead_controller = HopController(robot, settings=settings)
+        ahead = scenario(ahead_controller, feed)
+    finally:
+        process.close()
+    assert [_tick_fingerprint(out) for out in ahead] == [_tick_fingerprint(out) for out in plain]
+    assert ahead_controller.lookahead_hits > 0.5 * len(ahead), ahead_controller.lookahead_hits

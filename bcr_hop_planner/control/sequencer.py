@@ -29,6 +29,15 @@ Behaviour:
   from the reference is assumed to persist over ``plan_ahead_s``). If there is no fresh
   estimate at the launch tick, the hop is planned from the reference state (the previous
   plan's end state) and says so (``planned_from='reference'``).
+- **Measured footholds.** With fresh measured poses of both soles at the launch tick, and both
+  soles on the ground then (the hop in flight in its landing support, or standing), they are
+  the hop's take-off soles (x, y, yaw; the height is the reference's), and the hop says so
+  (``footholds_from='measured'``, else ``'reference'``). Its samples are published through
+  the :class:`~bcr_hop_planner.control.footholds.FootholdShift` from those soles to the
+  reference ones, faded out over its take-off support, and the reference COM the planner's
+  blend starts on is carried with the soles (:mod:`bcr_hop_planner.control.footholds`), so
+  the published motion does not step; without an estimate the hop starts from that carried
+  reference.
 - **Parameters** (:meth:`HopSequencer.set_params`) apply from the next hop launched (never to
   the hop in flight, nor to one already launched); new feet from the next hop that starts.
 """
