@@ -528,7 +528,8 @@ def test_in_wall_clock_mode_the_polled_inputs_are_the_nodes_own_remapped_and_not
     try:
         executable = {sub.topic_name: executor.can_execute(sub) for sub in node.subscriptions}
         assert executable == {'/robot1/estimator/com': False, '/robot1/hop_goal': False,
-                              '/robot1/hop_goals': False, '/robot1/robot_description': True}
+                              '/robot1/hop_goals': False, '/robot1/robot_description': True,
+                              '/robot1/left_foot_pose': False, '/robot1/right_foot_pose': False}
         assert sorted(name for name, _ in node.get_node_names_and_namespaces()
                       if name != 'graph_probe') == ['hopper']
         publisher = probe.create_publisher(Odometry, '/robot1/estimator/com', 10)
