@@ -167,3 +167,24 @@ def test_in_wall_clock_mode_the_sole_poses_are_polled_by_the_control_thread(cont
     finally:
         probe.destroy_node()
         node.destroy_node()
+
+
+def test_a_rocking_sole_pose_gives_the_heading_of_its_x_axis():
+    """Rz(yaw) Ry(pitch) Rx(roll): the sole's x axis points along yaw whatever roll and pitch;
+    a quaternion of any norm is the same orientation."""
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        yaw, pitch, roll = rng.uniform(-3.0, 3.0), rng.uniform(-1.2, 1.2), rng.uniform(-1, 1)
+        cy, sy, cp, sp = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(pitch / 2), \
+            math.sin(pitch / 2)
+        cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+        quaternion = (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                      cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+        scale = rng.uniform(1e-3, 1e3)
+        msg = PoseStamped(header=rm.header(7, 'world'))
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = 0.1, -0.2, 0.003
+        o = msg.pose.orientation
+        o.x, o.y, o.z, o.w = (scale * value for value in quaternion)
+        pose, stamp = rm.foot_pose_from_pose_stamped(msg, 'world', 'left_foot_pose')
+        assert stamp == 7 and pose.yaw == pytest.approx(yaw, abs=1e-12)
+        np.testing.assert_array_equal(pose.position_in_world, [0.1, -0.2, 0.003])

@@ -104,6 +104,11 @@ class FootholdShift:
         if not math.isfinite(yaw):
             raise ConfigError(f'FootholdShift yaw must be finite, got {yaw}')
         object.__setattr__(self, 'yaw', yaw)
+        # the same values as Python floats, for apply()
+        object.__setattr__(self, '_pivot', tuple(self.pivot_xy.tolist()))
+        object.__setattr__(self, '_translation', tuple(self.translation_xy.tolist()))
+        object.__setattr__(self, '_left', tuple(self.left_residual.tolist()))
+        object.__setattr__(self, '_right', tuple(self.right_residual.tolist()))
 
     def rigid(self, xy: np.ndarray, s: float) -> np.ndarray:
         """The rigid part at level ``s`` applied to points ``xy`` [m], (..., 2)."""
@@ -129,50 +134,54 @@ class FootholdShift:
     def apply(self, sample: PlanSample, levels: tuple[float, float, float]) -> PlanSample:
         """``sample`` published through the shift at ``levels = (s, s', s'')``.
 
+        Scalar arithmetic where it can (this runs in the control tick, over the take-off
+        support: ~60 us per sample on top of the plan's own, measured).
+
         Args:
             sample: The plan's sample (world frame, measured soles).
             levels: :func:`fade` of the sample's time.
         """
         s, ds, dds = levels
-        phi, m, delta = self.yaw, self.pivot_xy, self.translation_xy
-        rotation = _rotation(s * phi)
-        position = np.array(sample.com_position_in_world, dtype=float)
-        velocity = np.array(sample.com_velocity_in_world, dtype=float)
-        acceleration = np.array(sample.com_acceleration_in_world, dtype=float)
-        arm = rotation @ (position[:2] - m)  # R u
-        arm_rate = _J @ arm * phi + delta  # d x_pub / d s at fixed x
-        new_position = position.copy()
-        new_position[:2] = arm + m + s * delta
-        new_velocity = velocity.copy()
-        turned_velocity = rotation @ velocity[:2]
-        new_velocity[:2] = turned_velocity + ds * arm_rate
-        new_acceleration = acceleration.copy()
-        new_acceleration[:2] = (rotation @ acceleration[:2]
-                                + 2.0 * ds * phi * (_J @ turned_velocity)
-                                + dds * arm_rate - (ds * phi) ** 2 * arm)
+        phi = self.yaw
+        mx, my = self._pivot
+        dx, dy = self._translation
+        c, sn = math.cos(s * phi), math.sin(s * phi)
+        # x_pub = R x + offset, R = R(s phi), offset = m + s delta - R m
+        ox, oy = mx + s * dx - (c * mx - sn * my), my + s * dy - (sn * mx + c * my)
+        px, py, pz = sample.com_position_in_world.tolist()
+        vx, vy, vz = sample.com_velocity_in_world.tolist()
+        ax, ay, az = sample.com_acceleration_in_world.tolist()
+        ux, uy = px - mx, py - my
+        rx, ry = c * ux - sn * uy, sn * ux + c * uy  # R u
+        kx, ky = -ry * phi + dx, rx * phi + dy  # d x_pub / d s at a fixed x
+        tvx, tvy = c * vx - sn * vy, sn * vx + c * vy  # R v
+        w = ds * phi
+        position = (rx + mx + s * dx, ry + my + s * dy, pz)
+        velocity = (tvx + ds * kx, tvy + ds * ky, vz)
+        acceleration = (c * ax - sn * ay - 2.0 * w * tvy + dds * kx - w * w * rx,
+                        sn * ax + c * ay + 2.0 * w * tvx + dds * ky - w * w * ry, az)
         zmp = sample.zmp_in_world
         if zmp is not None:
-            zmp = np.array(zmp, dtype=float)
-            zmp[:2] = self.rigid(zmp[:2], s)
-        transform = np.eye(4)
-        transform[:2, :2] = rotation
-        transform[:2, 3] = m + s * delta - rotation @ m
+            zx, zy, zz = zmp.tolist()
+            zmp = (c * zx - sn * zy + ox, sn * zx + c * zy + oy, zz)
+        frame = np.array([[c, -sn, 0.0, ox], [sn, c, 0.0, oy], [0.0, 0.0, 1.0, 0.0],
+                          [0.0, 0.0, 0.0, 1.0]])
         soles = []
-        for sole, residual in ((sample.transform_left_sole_to_world, self.left_residual),
-                               (sample.transform_right_sole_to_world, self.right_residual)):
-            moved = transform @ np.asarray(sole, dtype=float)
-            moved[:2, 3] += s * residual[:2]
-            turn = np.eye(4)
-            turn[:2, :2] = _rotation(s * residual[2])
-            soles.append(moved @ turn)
+        for sole, residual in ((sample.transform_left_sole_to_world, self._left),
+                               (sample.transform_right_sole_to_world, self._right)):
+            moved = frame @ sole
+            moved[0, 3] += s * residual[0]
+            moved[1, 3] += s * residual[1]
+            ct, st = math.cos(s * residual[2]), math.sin(s * residual[2])
+            moved[:3, :2] = moved[:3, :2] @ np.array([[ct, -st], [st, ct]])
+            soles.append(moved)
         polygon = sample.support_polygon_in_world
         if len(polygon):
-            polygon = self.rigid(polygon, s)
+            polygon = polygon @ frame[:2, :2].T + frame[:2, 3]
         return PlanSample(
-            sample.t, sample.phase, new_position, new_velocity, new_acceleration, zmp,
-            soles[0], soles[1], sample.left_in_contact, sample.right_in_contact,
-            sample.trunk_yaw + s * phi, sample.weight_trunk_attitude,
-            sample.weight_angular_momentum, polygon)
+            sample.t, sample.phase, position, velocity, acceleration, zmp, soles[0], soles[1],
+            sample.left_in_contact, sample.right_in_contact, sample.trunk_yaw + s * phi,
+            sample.weight_trunk_attitude, sample.weight_angular_momentum, polygon)
 
 
 def fit_foothold_shift(reference: tuple[FootPose, FootPose],

@@ -357,21 +357,25 @@ def foot_pose_from_pose_stamped(msg: PoseStamped, world_frame: str, what: str
             sole x axis within 6 deg of the vertical (no heading).
     """
     _check_frame(msg.header.frame_id, world_frame, what)
-    p = msg.pose.position
-    position = _finite3(f'{what} position', p.x, p.y, p.z)
-    o = msg.pose.orientation
-    quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
-    if not np.all(np.isfinite(quat)):
-        raise ConfigError(f'{what} orientation must be finite, got {quat.tolist()}')
-    largest = float(np.max(np.abs(quat)))
+    p, o = msg.pose.position, msg.pose.orientation
+    position = (p.x, p.y, p.z)
+    if not all(map(math.isfinite, position)):
+        raise ConfigError(f'{what} position must be finite, got {list(position)}')
+    quat = (o.x, o.y, o.z, o.w)
+    if not all(map(math.isfinite, quat)):
+        raise ConfigError(f'{what} orientation must be finite, got {list(quat)}')
+    largest = max(map(abs, quat))
     if largest < 1e-6:
-        raise ConfigError(f'{what} orientation quaternion is zero: {quat.tolist()}')
-    x, y, z, w = quat / largest / float(np.linalg.norm(quat / largest))
-    heading = (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z))  # the x axis in x, y
-    if math.hypot(*heading) < 0.1:
+        raise ConfigError(f'{what} orientation quaternion is zero: {list(quat)}')
+    x, y, z, w = (value / largest for value in quat)  # scaled first: no overflow
+    norm2 = x * x + y * y + z * z + w * w
+    # the sole's x axis in the world, scaled by the squared norm (its direction is the yaw)
+    heading_x, heading_y = norm2 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z)
+    if math.hypot(heading_x, heading_y) < 0.1 * norm2:
         raise ConfigError(f'{what} orientation has its x axis (nearly) vertical: no yaw '
-                          f'(quaternion {quat.tolist()})')
-    return FootPose(position, math.atan2(heading[1], heading[0])), ns_from_time(msg.header.stamp)
+                          f'(quaternion {list(quat)})')
+    return FootPose(np.array(position), math.atan2(heading_y, heading_x)), \
+        ns_from_time(msg.header.stamp)
 
 
 def sole_force_from_wrench(msg: WrenchStamped, sole_frame: str) -> tuple[float, int]:
