@@ -379,3 +379,38 @@ def test_the_lookahead_process_replans_hops_from_measured_soles_bit_identically(
         process.close()
     assert [_tick_fingerprint(out) for out in ahead] == [_tick_fingerprint(out) for out in plain]
     assert ahead_controller.lookahead_hits > 0.5 * len(ahead), ahead_controller.lookahead_hits
+
+
+def test_the_shift_is_small_across_the_yaw_wrap_at_pi():
+    start = standing_start(FootGeometry(), 0.26, (0.3, -0.2), math.pi - 0.002)
+    reference = (start.left_foot, start.right_foot)
+    measured = tuple(FootPose(sole.position_in_world + [0.001, 0.002, 0.0],
+                              sole.yaw + 0.004 - 2.0 * math.pi) for sole in reference)
+    shift = fit_foothold_shift(reference, measured)
+    assert shift.yaw == pytest.approx(-0.004, abs=1e-12)
+    assert np.max(np.abs(shift.left_residual)) < 1e-3  # no 2 pi anywhere
+    carried = shift.to_plan_frame(start.com)
+    assert np.linalg.norm(carried.position_in_world - start.com.position_in_world) < 0.003
+
+
+def test_without_a_com_estimate_the_hop_starts_from_the_reference_carried_with_the_soles(
+        robot):
+    controller = HopController(robot, settings=ControllerSettings(RATE_HZ))
+    measured = moved_soles(0.002, 0.001, 0.01)
+    for side, sole in zip(('left', 'right'), measured):
+        controller.push_foot_pose(side, sole, 0.0)
+    idle = controller.step(0.0)
+    controller.push_goal(HopGoal(np.array([0.04, 0.0])))
+    out = controller.step(DT)
+    assert out.new_plan and out.planned_from == 'reference'
+    assert out.footholds_from == 'measured'
+    plan = out.plan
+    assert plan.plan.reference is None  # the start is the carried reference itself
+    np.testing.assert_allclose(plan.start.com.position_in_world,
+                               plan.shift.to_plan_frame(controller.reference_state.com)
+                               .position_in_world, atol=1e-15)
+    # published: exactly where the standing hold was
+    np.testing.assert_allclose(out.sample.com_position_in_world,
+                               idle.sample.com_position_in_world, atol=1e-12)
+    np.testing.assert_allclose(out.sample.transform_left_sole_to_world,
+                               idle.sample.transform_left_sole_to_world, atol=1e-12)
