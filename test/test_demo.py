@@ -129,11 +129,13 @@ def test_the_demo_bag_meets_the_support_and_tracking_thresholds(demo):
     assert overall.pulling_time_s == 0.0          # no pulling, also at the hop boundary
     assert overall.velocity_limit_ticks == 0      # no joint over its URDF velocity limit
     assert overall.com_error_max_m <= 1e-3        # published COM within 1 mm of the plan
+    assert overall.flight_force_ratio_max <= 0.05  # ballistic flight: residual <= 5 % m g
+    assert overall.effort_ratio_max <= 1.0        # inverse-dynamics torques within the efforts
 
 
-@pytest.mark.xfail(strict=True, reason='not met yet: the ZMP leaves the soles ~10 ms after '
-                   'hop starts, and flight needs joint accelerations of 1,800-5,000 rad/s^2 '
-                   'and shoulder torques 1.2-2.4x the URDF efforts (docs/check.md)')
+@pytest.mark.xfail(strict=True, reason='not met yet: the ZMP leaves the soles for up to '
+                   '24 ms of a hop, and flight needs joint accelerations of ~1,100 rad/s^2 '
+                   '(p99) to 1,800 rad/s^2 (docs/check.md)')
 def test_the_demo_bag_meets_the_acceleration_and_torque_thresholds(demo):
     failures = demo[0].check.failures
     assert not failures, failures
