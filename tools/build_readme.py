@@ -6,8 +6,10 @@ numbers at the README's precision. Every source is required: a missing marker, f
 is an error, never a skipped row.
 
     python tools/build_readme.py            # re-run the cheap commands, rewrite the rows
-    python tools/build_readme.py --sim      # also re-run `bcr-hop sim --push --json` (ROS node
-                                            # in the loop) into docs/data/sim_push.json first
+    python tools/build_readme.py --sim      # also re-run `bcr-hop sim --push --json` and
+                                            # `bcr-hop sim --hops 100 --json` (ROS node in the
+                                            # loop) into docs/data/sim_push.json and
+                                            # docs/data/sim_hops100.json first
     python tools/build_readme.py --check    # exit 1 if README.md differs (test/test_readme.py)
 
 The cheap commands (a few seconds together): ``bcr-hop plan --example paper --json``, the same
@@ -32,6 +34,7 @@ from typing import Any
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 README = os.path.join(ROOT, 'README.md')
 SIM_JSON = os.path.join(ROOT, 'docs', 'data', 'sim_push.json')
+LONG_JSON = os.path.join(ROOT, 'docs', 'data', 'sim_hops100.json')
 GOLDEN_BAG = os.path.join('test', 'data', 'golden', 'demo_bag')
 BEGIN = '<!-- measured:begin -->'
 END = '<!-- measured:end -->'
@@ -171,6 +174,28 @@ def sim_row(report: dict[str, Any], what: str, command: str) -> str:
             f'| landing <= 10 mm, tilt < 20 deg | {command} |')
 
 
+def long_run_row(report: dict[str, Any], command: str) -> str:
+    """The row of a long ``bcr-hop sim --hops N --json`` run (the issue-13 thresholds)."""
+    hops = _key(report, 'hops', command)
+    if not hops:
+        raise BuildError(f'{command} has no hops')
+    landing = max(_key(hop, 'landing_error', 'hop') for hop in hops)
+    tilts = [_key(hop, 'max_tilt_deg', 'hop') for hop in hops]
+    bounced = sum(1 for hop in hops if _key(hop, 'bounces', 'hop') > 0)
+    saturated = sorted(_key(hop, 'torque_saturated_fraction', 'hop') for hop in hops)
+    flights = [_key(hop, 'flight_time_measured', 'hop') / _key(hop, 'flight_time_planned', 'hop')
+               - 1.0 for hop in hops]
+    verdict = 'PASS' if _key(report, 'passed', command) else 'FAIL'
+    return (f'| MuJoCo, the ROS node in the loop: {len(hops)} hops in a row (the demo sequence '
+            f'repeated) | {verdict}: landing error <= {_mm(landing)}; tilt <= {max(tilts):.1f} '
+            f'deg ({sum(1 for t in tilts if t > 10.0)} hops over 10 deg); {bounced} hops '
+            f'bounce; an actuator at its limit in {100 * saturated[len(saturated) // 2]:.0f} % '
+            f'(median) to {100 * saturated[-1]:.0f} % of a hop\'s steps; measured flight '
+            f'{100 * min(flights):+.0f} to {100 * max(flights):+.0f} % of the plan '
+            f'| landing <= 5 mm, tilt <= 10 deg, 0 bounces, flight within 3 %, actuators at '
+            f'their limit <= 2 % (issue 13) | {command} |')
+
+
 def table(regenerate_sim: bool = False) -> str:
     """Return the measured rows (header included)."""
     if regenerate_sim:
@@ -178,16 +203,25 @@ def table(regenerate_sim: bool = False) -> str:
         text = run_command(['sim', '--push', '--json'], allow_exit=(0, 1))
         with open(SIM_JSON, 'w', encoding='utf-8') as stream:
             stream.write(text)
+        text = run_command(['sim', '--hops', '100', '--json'], allow_exit=(0, 1))
+        with open(LONG_JSON, 'w', encoding='utf-8') as stream:
+            stream.write(text)
     if not os.path.isfile(SIM_JSON):
         raise BuildError(f'{SIM_JSON} is missing: run python tools/build_readme.py --sim')
     with open(SIM_JSON, encoding='utf-8') as stream:
         through_node = json.load(stream)
+    if not os.path.isfile(LONG_JSON):
+        raise BuildError(f'{LONG_JSON} is missing: run python tools/build_readme.py --sim')
+    with open(LONG_JSON, encoding='utf-8') as stream:
+        long_run = json.load(stream)
     in_process = json.loads(run_command(['sim', '--push', '--no-ros', '--json'],
                                         allow_exit=(0, 1)))
     rows = [HEADER, *plan_rows(), demo_row(), replay_row(),
             sim_row(through_node, 'the ROS node in the loop',
                     '`bcr-hop sim --push --json` (stored: `docs/data/sim_push.json`)'),
-            sim_row(in_process, 'planner and IK in-process', '`bcr-hop sim --push --no-ros`')]
+            sim_row(in_process, 'planner and IK in-process', '`bcr-hop sim --push --no-ros`'),
+            long_run_row(long_run, '`bcr-hop sim --hops 100 --json` (stored: '
+                                   '`docs/data/sim_hops100.json`)')]
     return '\n'.join(rows) + '\n'
 
 
