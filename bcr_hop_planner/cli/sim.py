@@ -10,7 +10,13 @@ hops within reach, :func:`bcr_hop_planner.sim.goals.random_goals`) or ``--goals`
 landing poses); pushes with ``--push`` (before the last hop) and ``--push-every K``.
 
 Prints the per-hop table (or, with ``--json``, an object with a ``hops`` list in SI units) and
-exits 0 when every hop met the acceptance criteria of issue 7, 1 otherwise. Bounces and torque
+exits 0 when every hop met the acceptance criteria of issue 7, 1 otherwise.
+
+``--params-file`` runs another robot: the node's parameters from that file (e.g.
+``config/g1.yaml``; its robot, sole frames and derived values, docs/robots.md), the MuJoCo
+model from the same URDF with its meshes, sole boxes on its sole frames, its effort limits and
+PD gains scaled to it (:func:`bcr_hop_planner.sim.mujoco_model.scaled_sim_config`);
+``--sequence-scale`` multiplies the hops' landing positions. Bounces and torque
 saturation are reported against their thresholds (``notes``) but do not fail a run.
 """
 
@@ -28,7 +34,8 @@ import numpy as np
 RANDOM_DEFAULT_HOPS = 10   # hops of --sequence random without --hops
 PUSH_SPEED = 0.1           # velocity change of a push [m/s] (world +y)
 
-HELP = 'hop the shipped robot in MuJoCo (closed loop; ROS node in the middle unless --no-ros)'
+HELP = ('hop the shipped robot or that of --params-file in MuJoCo (closed loop; ROS node in the '
+        'middle unless --no-ros)')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,6 +78,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'finish: --hops 100 took 2 min for 92 hops at load 4)')
     parser.add_argument('--clock-step', type=int, default=5,
                         help='ROS mode: control ticks per /clock step (1: per-tick lockstep)')
+    parser.add_argument('--params-file', metavar='YAML', default=None,
+                        help="the node's parameters (a ros2 --params-file, e.g. "
+                             'config/g1.yaml): the robot, its frames and hop parameters; the '
+                             'simulated robot is built from the same URDF')
+    parser.add_argument('--sequence-scale', type=float, default=1.0, metavar='S',
+                        help='multiply the landing positions of the hops by S (e.g. the ratio '
+                             'of standing COM heights for a larger robot; default 1)')
     parser.add_argument('--contact', action='store_true',
                         help='ROS mode: publish the sole wrenches from the MuJoCo contacts and '
                              'run the node with contact_sensing (it lands on the measured '
@@ -129,7 +143,11 @@ def _goals(args):
 
     if args.hops < 0:
         raise ConfigError(f'--hops must be >= 0, got {args.hops=}')
-    pattern = _pattern(args)
+    scale = args.sequence_scale
+    if not math.isfinite(scale) or not 0.0 < scale <= 10.0:
+        raise ConfigError(f'--sequence-scale must be in (0, 10], got {scale}')
+    pattern = [(name, HopGoal(goal.landing_midpoint_in_world * scale, yaw=goal.yaw))
+               for name, goal in _pattern(args)] if scale != 1.0 else _pattern(args)
     goals = list(pattern)
     while len(goals) < args.hops:  # longer runs: repeat the pattern from where it ended
         offset = goals[-1][1].landing_midpoint_in_world
@@ -154,6 +172,39 @@ def _pushes(args, goals) -> list:
     return [PushSpec(index, (0.0, args.push_speed, 0.0)) for index in sorted(indices)]
 
 
+def _robot_setup(args) -> dict:
+    """The robot of ``--params-file``: its node parameters, config, model, sim settings."""
+    if args.params_file is None:
+        return {}
+    from pathlib import Path
+
+    from bcr_hop_planner.bags.bag import flat_parameters
+    from bcr_hop_planner.exceptions import ConfigError
+    from bcr_hop_planner.ros import params as ros_params
+    from bcr_hop_planner.sim.mujoco_model import scaled_sim_config, SimConfig
+
+    path = Path(args.params_file)
+    if not path.is_file():
+        raise ConfigError(f'--params-file {args.params_file!r}: no such file')
+    values = flat_parameters(path.read_text(encoding='utf-8'))
+    values.pop('use_sim_time', None)
+    config = ros_params.config_from_values(values)
+    robot = ros_params.load_configured_robot(config)
+    sim_config = scaled_sim_config(robot) if config.urdf_path else SimConfig()
+    return {'values': values, 'config': config, 'robot': robot, 'sim_config': sim_config}
+
+
+def _sim_weights(setup: dict):
+    """The IK weights of the simulation: the shipped defaults, then the params file's."""
+    from dataclasses import replace
+
+    from bcr_hop_planner.robot.ik import IkWeights
+    weights = IkWeights()
+    given = {name[len('ik.'):]: value for name, value in setup.get('values', {}).items()
+             if name.startswith('ik.')}
+    return replace(weights, **given) if given else weights
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; print the table or JSON; 0 if every hop passed."""
     if args.render:
@@ -162,27 +213,46 @@ def run(args: argparse.Namespace) -> int:
 
     goals = _goals(args)
     pushes = _pushes(args, goals)
+    setup = _robot_setup(args)
     frame_rate = 100.0 if args.render else 0.0
     wall_start = time.perf_counter()   # wall time only to report the real-time factor
     if args.no_ros:
         from bcr_hop_planner.sim.closed_loop import run_closed_loop
-        result = run_closed_loop(goals, pushes=pushes, frame_rate_hz=frame_rate)
+        weights = _sim_weights(setup) if setup else None
+        extra = {}
+        if setup:
+            config = setup['config']
+            extra = {'params': config.params, 'feet': config.feet, 'start': config.start,
+                     'robot': setup['robot'], 'sim_config': setup['sim_config']}
+        result = run_closed_loop(goals, pushes=pushes, frame_rate_hz=frame_rate,
+                                 ik_weights=weights, **extra)
         mode = 'in-process planner + IK (--no-ros)'
     else:
         from bcr_hop_planner.ros.sim_driver import run_ros_sim
+        weights = 'node'
+        extra = {}
+        if setup:
+            weights = _sim_weights(setup)
+            extra = {'node_parameters': setup['values'], 'sim_config': setup['sim_config']}
         result = run_ros_sim(goals, pushes=pushes, frame_rate_hz=frame_rate,
                              timeout=(args.timeout if args.timeout is not None
                                       else 120.0 + 10.0 * len(goals)),
                              clock_step_ticks=args.clock_step,
-                             contact_sensing=args.contact)
+                             node_ik_weights=weights, contact_sensing=args.contact, **extra)
         mode = 'ROS planner node (sim-time lockstep on /clock)'
     wall = time.perf_counter() - wall_start
     out = result.as_dict()
+    if setup:
+        robot = setup['robot']
+        out['robot'] = {'name': robot.model.name, 'params_file': args.params_file,
+                        'joints': len(robot.joint_names), 'mass_kg': robot.mass,
+                        'derived': dict(setup['config'].derived),
+                        'sequence_scale': args.sequence_scale}
     out['mode'] = 'no-ros' if args.no_ros else 'ros'
     out['wall_time'] = wall
     out['real_time_factor'] = result.sim_time / wall if wall > 0.0 else math.nan
     if args.render:
-        out['render'] = _render(result, args.render)
+        out['render'] = _render(result, args.render, setup)
     if args.json:
         print(json.dumps(_finite_or_null(out), indent=1, allow_nan=False))
     else:
@@ -230,13 +300,14 @@ def _reported(hops) -> list[str]:
 GIF_MAX_BYTES = 1_500_000
 
 
-def _render(result, path: str) -> dict:
+def _render(result, path: str, setup: dict) -> dict:
     """Write the GIF (4x slow motion); fewer colours, then fewer frames, until it is small."""
     from bcr_hop_planner.robot.model import default_robot
     from bcr_hop_planner.sim.mujoco_model import SimModel
     from bcr_hop_planner.sim.render import render_frames, write_gif
 
-    sim = SimModel(default_robot())
+    sim = SimModel(setup['robot'], setup['sim_config'], setup['config'].feet) if setup \
+        else SimModel(default_robot())
     images = render_frames(sim, result.frames_qpos, width=240, height=180)
     snapshot_hz = result.frame_rate_hz
     for colors, stride in ((64, 1), (40, 1), (64, 2), (40, 2), (32, 3)):

@@ -2,7 +2,11 @@
 
 This is the only module that parses URDF. A :class:`RobotConfig` names the two sole frames, the
 trunk frame and (optionally) the order in which actuated joints are published; the same code
-serves the shipped UT-mu2-like robot and any other biped (e.g. Talos from example-robot-data).
+serves the shipped UT-mu2-like robot and any other biped (e.g. Talos or Unitree G1 from
+example-robot-data). A URDF without sole frames gets them from the config: a frame added to
+the model on a parent frame at an offset (``RobotConfig.left_sole_parent``,
+``sole_offset_xyz``). :mod:`bcr_hop_planner.robot.derived` derives the rest (sole size,
+standing COM height) from the model.
 
 Conventions: pinocchio's free-flyer, so ``q = [base position (3), base quaternion xyzw (4),
 joint positions]`` and ``v = [base linear (3), base angular (3), joint velocities]`` in the
@@ -39,6 +43,19 @@ class RobotConfig:
         reference_posture: Weak posture target, one angle per entry of ``joint_names`` (or the
             URDF order) [rad]; ``None`` moves each joint a quarter of the way from 0 to the
             middle of its range, which bends knees off their stretched singularity.
+        left_sole_parent: For a URDF without a left sole frame: the frame (e.g. the ankle
+            link) on which ``left_sole_frame`` is added, at ``sole_offset_xyz``; '' = the
+            URDF has the sole frame.
+        right_sole_parent: The same for the right sole (offset mirrored: y negated).
+        sole_offset_xyz: Position of the left sole frame in its parent frame (x forward,
+            z up; same orientation as the parent) [m]; the right sole's is (x, -y, z).
+        posture_by_name: ``((joint, angle [rad]), ...)``: the reference posture by joint
+            name, every joint not named at 0 (clipped to its limits); used when
+            ``reference_posture`` is None and this is not empty.
+        locked_joints: ``((joint, angle [rad]), ...)``: joints made fixed at that angle in
+            the URDF before it is parsed (:func:`lock_joints`): the IK, the node's outputs
+            and the simulator then see the robot without them (e.g. a humanoid's arms and
+            waist, held in place).
     """
 
     left_sole_frame: str = 'l_sole'
@@ -47,13 +64,40 @@ class RobotConfig:
     joint_names: tuple[str, ...] | None = None
     characteristic_length: float = 0.54
     reference_posture: tuple[float, ...] | None = None
+    left_sole_parent: str = ''
+    right_sole_parent: str = ''
+    sole_offset_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    posture_by_name: tuple[tuple[str, float], ...] = ()
+    locked_joints: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
-        """Validate types and the characteristic length."""
+        """Validate types, the sole parents and offset, and the characteristic length."""
         for name in ('left_sole_frame', 'right_sole_frame', 'trunk_frame'):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ModelError(f'{name} must be a non-empty frame name, '
                                  f'got {getattr(self, name)!r}')
+        for name in ('left_sole_parent', 'right_sole_parent'):
+            if not isinstance(getattr(self, name), str):
+                raise ModelError(f'{name} must be a frame name or empty, '
+                                 f'got {getattr(self, name)!r}')
+        if bool(self.left_sole_parent) != bool(self.right_sole_parent):
+            raise ModelError('give both sole parents or neither, got '
+                             f'left_sole_parent={self.left_sole_parent!r} '
+                             f'right_sole_parent={self.right_sole_parent!r}')
+        try:
+            offset = tuple(float(v) for v in self.sole_offset_xyz)
+        except (TypeError, ValueError) as exn:
+            raise ModelError(f'sole_offset_xyz must be 3 numbers [m], got '
+                             f'{self.sole_offset_xyz!r}') from exn
+        if len(offset) != 3 or not all(math.isfinite(v) and abs(v) <= 1.0 for v in offset):
+            raise ModelError(f'sole_offset_xyz must be 3 finite numbers within 1 m, got '
+                             f'{self.sole_offset_xyz!r}')
+        if any(offset) and not self.left_sole_parent:
+            raise ModelError(f'sole_offset_xyz={offset} needs left_sole_parent and '
+                             'right_sole_parent (the frames the soles are added on)')
+        object.__setattr__(self, 'sole_offset_xyz', offset)
+        for name in ('posture_by_name', 'locked_joints'):
+            object.__setattr__(self, name, _named_angles(name, getattr(self, name)))
         if self.joint_names is not None:
             names = tuple(self.joint_names)
             if not all(isinstance(n, str) for n in names):
@@ -70,6 +114,140 @@ class RobotConfig:
             if not all(math.isfinite(v) for v in posture):
                 raise ModelError(f'reference_posture must be finite, got {posture!r}')
             object.__setattr__(self, 'reference_posture', posture)
+
+
+def _named_angles(what: str, pairs) -> tuple[tuple[str, float], ...]:
+    """Validate ``((name, angle), ...)``: strings, finite angles, each name once."""
+    try:
+        out = tuple((str(name), float(angle)) for name, angle in pairs)
+    except (TypeError, ValueError) as exn:
+        raise ModelError(f'{what} must be (joint name, angle [rad]) pairs, got {pairs!r}') \
+            from exn
+    names = [name for name, _ in out]
+    if len(set(names)) != len(names) or not all(names):
+        raise ModelError(f'{what} must name each joint once, got {names}')
+    if not all(math.isfinite(angle) for _, angle in out):
+        raise ModelError(f'{what} angles must be finite, got {out!r}')
+    return out
+
+
+def parse_named_angles(text: str, what: str = 'angles') -> tuple[tuple[str, float], ...]:
+    """Parse ``'joint: angle, joint: angle'`` [rad] (the node's string parameters).
+
+    Raises:
+        ModelError: An entry that is not ``name: number``, or a name given twice.
+    """
+    pairs = []
+    for entry in (part.strip() for part in str(text).replace(';', ',').split(',')):
+        if not entry:
+            continue
+        name, sep, value = entry.partition(':')
+        try:
+            if not sep:
+                raise ValueError(entry)
+            pairs.append((name.strip(), float(value)))
+        except ValueError as exn:
+            raise ModelError(f"{what}: each entry must be 'joint: angle' [rad], got "
+                             f'{entry!r} in {text!r}') from exn
+    return _named_angles(what, pairs)
+
+
+def lock_joints(urdf_xml: str, locked: tuple[tuple[str, float], ...]) -> str:
+    """Return the URDF text with each named joint made fixed at its angle.
+
+    A revolute joint at angle a becomes a fixed joint whose origin is the old origin rotated
+    by a about the joint axis (a prismatic joint: translated by a along it), so every link
+    keeps the placement it had at that angle.
+
+    Raises:
+        ModelError: A name that is not a revolute, continuous or prismatic joint of the URDF.
+    """
+    if not locked:
+        return urdf_xml
+    import xml.etree.ElementTree as ElementTree
+    root = ElementTree.fromstring(urdf_xml.encode('utf-8'))
+    joints = {joint.get('name'): joint for joint in root.iter('joint')}
+    movable = sorted(name for name, joint in joints.items()
+                     if joint.get('type') in ('revolute', 'continuous', 'prismatic'))
+    for name, angle in locked:
+        joint = joints.get(name)
+        if joint is None or joint.get('type') not in ('revolute', 'continuous', 'prismatic'):
+            raise ModelError(f'locked joint {name!r} is not a movable joint of the URDF; '
+                             f'movable joints: {movable}')
+        origin = joint.find('origin')
+        if origin is None:
+            origin = ElementTree.SubElement(joint, 'origin')
+        xyz = np.array([float(v) for v in origin.get('xyz', '0 0 0').split()])
+        rpy = [float(v) for v in origin.get('rpy', '0 0 0').split()]
+        axis_element = joint.find('axis')
+        axis = np.array([1.0, 0.0, 0.0]) if axis_element is None else np.array(
+            [float(v) for v in axis_element.get('xyz', '1 0 0').split()])
+        axis = axis / np.linalg.norm(axis)
+        rotation = pin.rpy.rpyToMatrix(*rpy)
+        if joint.get('type') == 'prismatic':
+            xyz = xyz + rotation @ (axis * angle)
+        else:
+            rotation = rotation @ pin.exp3(axis * angle)
+        origin.set('xyz', ' '.join(repr(float(v)) for v in xyz))
+        origin.set('rpy', ' '.join(repr(float(v)) for v in pin.rpy.matrixToRpy(rotation)))
+        joint.set('type', 'fixed')
+        for tag in ('axis', 'limit', 'dynamics', 'mimic', 'safety_controller', 'calibration'):
+            for element in joint.findall(tag):
+                joint.remove(element)
+    return ElementTree.tostring(root, encoding='unicode')
+
+
+_SOLE_WORDS = ('sole', 'foot', 'ankle', 'toe')
+_TRUNK_WORDS = ('torso', 'trunk', 'pelvis', 'chest', 'waist', 'base')
+MAX_CANDIDATES = 16
+
+
+def candidate_frames(model: pin.Model, key: str) -> list[str]:
+    """Frames that could be meant by a missing ``key`` frame, for the error message.
+
+    Sole frames: names with sole, foot, ankle or toe, and the frames of the leaf joints (the
+    ends of the kinematic tree: feet, hands). Trunk frame: names with torso, trunk, pelvis,
+    chest, waist or base, and the frames on the floating base. At most 16, sorted.
+
+    Args:
+        model: The pinocchio model.
+        key: ``'left_sole_frame'``, ``'right_sole_frame'`` or ``'trunk_frame'``.
+    """
+    if key == 'trunk_frame':
+        words, joints = _TRUNK_WORDS, {1}
+    else:
+        words = _SOLE_WORDS
+        parents = {int(model.parents[j]) for j in range(1, model.njoints)}
+        joints = {j for j in range(2, model.njoints) if j not in parents}
+    names = {f.name for f in model.frames if any(w in f.name.lower() for w in words)}
+    names |= {f.name for f in model.frames if int(f.parentJoint) in joints
+              and f.type == pin.FrameType.BODY}
+    return sorted(names)[:MAX_CANDIDATES]
+
+
+def _with_sole_frames(model: pin.Model, config: RobotConfig) -> pin.Model:
+    """A copy of ``model`` with the two sole frames added on their parents (RobotConfig)."""
+    model = pin.Model(model)
+    x, y, z = config.sole_offset_xyz
+    for key, parent_name, offset in (
+            ('left_sole_frame', config.left_sole_parent, (x, y, z)),
+            ('right_sole_frame', config.right_sole_parent, (x, -y, z))):
+        name = getattr(config, key)
+        side = key.split('_')[0]
+        if model.existFrame(name):
+            raise ModelError(f'{key}={name!r} is already a frame of model {model.name!r}: '
+                             f'leave {side}_sole_parent empty to use it, or name the added '
+                             'frame differently')
+        if not model.existFrame(parent_name):
+            raise ModelError(f'{side}_sole_parent={parent_name!r} is not a frame of model '
+                             f'{model.name!r}; candidate frames: '
+                             f'{candidate_frames(model, key)}')
+        parent_id = model.getFrameId(parent_name)
+        parent = model.frames[parent_id]
+        placement = parent.placement * pin.SE3(np.eye(3), np.array(offset, dtype=float))
+        model.addFrame(pin.Frame(name, parent.parentJoint, parent_id, placement,
+                                 pin.FrameType.OP_FRAME))
+    return model
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -101,7 +279,9 @@ class RobotModel:
         left_sole_frame_id / right_sole_frame_id / trunk_frame_id: pinocchio frame ids.
         reference_posture: Weak posture target in ``joint_names`` order [rad].
         characteristic_length: l of eq. 25 [m].
-        urdf_xml: URDF text of the model, or None.
+        urdf_xml: URDF text of the model as given (before ``config.locked_joints``), or None.
+        model_urdf_xml: The URDF text the model was built from (joints locked), or None.
+        urdf_path: The URDF file, if the model came from one (to find its meshes), or None.
     """
 
     model: pin.Model
@@ -123,14 +303,20 @@ class RobotModel:
     reference_posture: np.ndarray
     characteristic_length: float
     urdf_xml: str | None
+    model_urdf_xml: str | None
+    urdf_path: str | None
 
-    def __init__(self, model: pin.Model, config: RobotConfig, urdf_xml: str | None = None) -> None:
+    def __init__(self, model: pin.Model, config: RobotConfig, urdf_xml: str | None = None,
+                 model_urdf_xml: str | None = None, urdf_path: str | None = None) -> None:
         """Check the model against the config and index its joints.
 
         Args:
             model: A pinocchio model whose root joint is a free flyer.
             config: Frame names and joint order.
             urdf_xml: The URDF text the model came from (kept for geometry queries).
+            model_urdf_xml: That text with ``config.locked_joints`` fixed (default:
+                ``urdf_xml`` when nothing is locked).
+            urdf_path: The URDF file, if any.
 
         Raises:
             ModelError: Missing frames, unsupported joints, bad joint order or posture size.
@@ -138,14 +324,17 @@ class RobotModel:
         if model.njoints < 2 or model.joints[1].shortname() != 'JointModelFreeFlyer':
             raise ModelError('the model root joint must be a free flyer (floating base), got '
                              f'{model.joints[1].shortname() if model.njoints > 1 else None!r}')
+        if config.left_sole_parent:
+            model = _with_sole_frames(model, config)
         frame_ids = {}
         for key in ('left_sole_frame', 'right_sole_frame', 'trunk_frame'):
             name = getattr(config, key)
             if not model.existFrame(name):
-                some = sorted({f.name for f in model.frames if 'sole' in f.name.lower()
-                               or 'foot' in f.name.lower() or 'torso' in f.name.lower()})[:12]
+                hint = '' if key == 'trunk_frame' or config.left_sole_parent else (
+                    '; a URDF without sole frames: set left_sole_parent / right_sole_parent '
+                    '(e.g. the ankle links) and sole_offset_xyz to add them')
                 raise ModelError(f'{key}={name!r} is not a frame of model {model.name!r}; '
-                                 f'candidate frames: {some}')
+                                 f'candidate frames: {candidate_frames(model, key)}{hint}')
             frame_ids[key] = model.getFrameId(name)
         urdf_joints = []
         for joint_id in range(2, model.njoints):
@@ -172,7 +361,14 @@ class RobotModel:
         if np.any(~np.isfinite(lower)) or np.any(~np.isfinite(upper)) or (lower > upper).any():
             raise ModelError(f'joint position limits must be finite with lower <= upper, got '
                              f'{lower.tolist()=} {upper.tolist()=}')
-        if config.reference_posture is None:
+        if config.reference_posture is None and config.posture_by_name:
+            unknown = sorted(set(n for n, _ in config.posture_by_name) - set(names))
+            if unknown:
+                raise ModelError(f'posture_by_name names {unknown}, not joints of model '
+                                 f'{model.name!r}; joints: {list(names)}')
+            by_name = dict(config.posture_by_name)
+            posture = np.clip(np.array([by_name.get(n, 0.0) for n in names]), lower, upper)
+        elif config.reference_posture is None:
             neutral = np.clip(np.zeros(len(names)), lower, upper)
             posture = neutral + SEED_FRACTION_TO_MID_RANGE * (0.5 * (lower + upper) - neutral)
         else:
@@ -206,6 +402,9 @@ class RobotModel:
         self.reference_posture = _read_only(posture)
         self.characteristic_length = config.characteristic_length
         self.urdf_xml = urdf_xml
+        self.model_urdf_xml = model_urdf_xml if model_urdf_xml is not None or \
+            urdf_xml is None else lock_joints(urdf_xml, config.locked_joints)
+        self.urdf_path = urdf_path
 
     # ---- configuration helpers -------------------------------------------------------------
     def check_configuration(self, q: np.ndarray, name: str = 'q') -> np.ndarray:
@@ -293,9 +492,9 @@ def describe(robot: RobotModel) -> dict:
     pin.forwardKinematics(robot.model, robot.data, q)
     top = max(float(robot.data.oMi[i].translation[2]) for i in range(1, robot.model.njoints))
     geometry = None
-    if robot.urdf_xml is not None:  # top of the collision boxes and cylinders
+    if robot.model_urdf_xml is not None:  # top of the collision boxes and cylinders
         try:
-            geometry = pin.buildGeomFromUrdfString(robot.model, robot.urdf_xml,
+            geometry = pin.buildGeomFromUrdfString(robot.model, robot.model_urdf_xml,
                                                    pin.GeometryType.COLLISION)
         except ValueError:  # meshes that cannot be found (package:// URIs): joints only
             geometry = None
@@ -336,7 +535,8 @@ def describe(robot: RobotModel) -> dict:
     }
 
 
-def _parse(urdf_path: str | None, urdf_xml: str | None) -> tuple[pin.Model, str]:
+def _parse(urdf_path: str | None, urdf_xml: str | None,
+           locked: tuple[tuple[str, float], ...] = ()) -> tuple[pin.Model, str, str]:
     if (urdf_path is None) == (urdf_xml is None):
         raise ModelError(f'give exactly one of urdf_path or urdf_xml, got {urdf_path=} and '
                          f'urdf_xml={"<text>" if urdf_xml is not None else None}')
@@ -355,8 +555,9 @@ def _parse(urdf_path: str | None, urdf_xml: str | None) -> tuple[pin.Model, str]
     except ElementTree.ParseError as exn:
         raise ModelError(f'malformed URDF XML ({urdf_path or "robot_description"}): {exn}') \
             from exn
+    model_xml = lock_joints(urdf_xml, locked)
     try:
-        return pin.buildModelFromXML(urdf_xml, pin.JointModelFreeFlyer()), urdf_xml
+        return pin.buildModelFromXML(model_xml, pin.JointModelFreeFlyer()), urdf_xml, model_xml
     except (RuntimeError, ValueError) as exn:
         raise ModelError(f'pinocchio cannot build a model from the URDF '
                          f'({urdf_path or "robot_description"}): {exn}') from exn
@@ -381,8 +582,9 @@ def load_robot(urdf_path: str | None = None, urdf_xml: str | None = None,
     config = RobotConfig() if config is None else config
     if not isinstance(config, RobotConfig):
         raise ModelError(f'config must be a RobotConfig, got {type(config).__name__}')
-    model, text = _parse(urdf_path, urdf_xml)
-    return RobotModel(model, config, text)
+    model, text, model_text = _parse(urdf_path, urdf_xml, config.locked_joints)
+    return RobotModel(model, config, text, model_text,
+                      None if urdf_path is None else os.path.abspath(urdf_path))
 
 
 def default_urdf_path() -> str:

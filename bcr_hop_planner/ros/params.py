@@ -92,14 +92,14 @@ class ParamSpec:
 # listed get no ROS range and are checked by the dataclass only.
 _RANGES: dict[str, tuple[float, float]] = {
     'T1': (0.01, 5.0), 'T2': (0.02, 5.0), 'T': (0.03, 10.0),
-    'z1': (0.01, 3.0), 'z2': (0.01, 3.0), 'zT': (0.01, 3.0), 'beta': (0.01, 50.0),
+    'z1': (0.0, 3.0), 'z2': (0.0, 3.0), 'zT': (0.0, 3.0), 'beta': (0.01, 50.0),
     'lift_height': (0.0, 1.0), 'gravity': (0.1, 50.0), 'zmp_margin': (0.0, 0.2),
     'fz_margin': (0.0, 50.0), 'rkg_steps_per_phase': (2, 100000), 'fz_window': (0.0, 1.0),
     'max_hop_distance': (0.0, 10.0), 'max_yaw_change': (0.0, 2.0 * math.pi),
-    'max_ground_change': (0.0, 2.0), 'max_takeoff_duration': (0.01, 5.0),
-    'max_landing_duration': (0.01, 5.0), 'max_flight_apex': (0.0, 1.0),
+    'max_ground_change': (0.0, 2.0), 'max_takeoff_duration': (0.0, 5.0),
+    'max_landing_duration': (0.0, 5.0), 'max_flight_apex': (0.0, 1.0),
     'min_com_height': (0.0, 3.0), 'max_com_height': (0.0, 3.0), 'max_com_offset': (0.0, 1.0),
-    'length': (0.01, 1.0), 'width': (0.01, 1.0), 'half_separation': (0.005, 1.0),
+    'length': (0.0, 1.0), 'width': (0.0, 1.0), 'half_separation': (0.0, 1.0),
 }
 # Ranges of the IkWeights fields (ik.<field>).
 _IK_RANGES: dict[str, tuple[float, float]] = {
@@ -220,8 +220,8 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('start.y', 0.0, 'm', 'initial feet midpoint y in the world frame',
               -1000.0, 1000.0, True),
     ParamSpec('start.yaw', 0.0, 'rad', 'initial feet yaw', -math.pi, math.pi, True),
-    ParamSpec('start.com_height', 0.26, 'm', 'initial standing COM height above the ground',
-              0.05, 3.0, True),
+    ParamSpec('start.com_height', 0.26, 'm', 'initial standing COM height above the ground; '
+              '0 = derived: the COM height at robot.reference_posture', 0.0, 3.0, True),
 )
 # The robot's frames (any URDF): validated when the robot is loaded, where a wrong name gets an
 # error that lists candidate frames.
@@ -235,7 +235,29 @@ ROBOT_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('robot.characteristic_length', 0.0, 'm', 'l of the IK weights (eq. 25), e.g. '
               "the robot's height; 0 = derived from the URDF (height of the upright robot)",
               0.0, 100.0, True),
+    ParamSpec('robot.left_sole_parent', '', '-', 'for a URDF without sole frames: the frame '
+              '(e.g. the ankle link) on which robot.left_sole_frame is added at '
+              "robot.sole_offset_xyz; '' = the URDF has the sole frames", read_only=True),
+    ParamSpec('robot.right_sole_parent', '', '-', 'the same for robot.right_sole_frame',
+              read_only=True),
+    ParamSpec('robot.sole_offset_xyz', [0.0, 0.0, 0.0], 'm', 'position of the added left sole '
+              'frame in its parent (the right one: y negated); the sole centre, on the sole '
+              'plane', read_only=True),
+    ParamSpec('robot.reference_posture', '', 'rad', "standing posture, 'joint: angle, ...' "
+              "(joints not named: 0); '' = every joint a quarter of the way from 0 to the "
+              'middle of its range', read_only=True),
+    ParamSpec('robot.locked_joints', '', 'rad', "'joint: angle, ...': joints held fixed at "
+              'that angle (made fixed in the URDF: not planned, not published)',
+              read_only=True),
 )
+#: Parameters whose value 0 means "derived from the robot" (robot/derived.py, hop_bounds):
+#: resolved by :func:`resolve_derived` before the dataclasses see them.
+DERIVED_FROM_ROBOT = ('start.com_height', 'feet.length', 'feet.width', 'feet.half_separation',
+                      'hop.max_takeoff_duration', 'hop.max_landing_duration',
+                      'hop.max_flight_apex', 'hop.min_com_height', 'hop.max_com_height',
+                      'hop.max_com_offset')
+#: Hop heights whose value 0 means "the shipped robot's, scaled by start.com_height / 0.26".
+SCALED_HEIGHTS = ('hop.z1', 'hop.z2', 'hop.zT')
 HOP_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(HopParams, HOP_PREFIX))
 FEET_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(FootGeometry, FEET_PREFIX))
 IK_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(IkWeights, IK_PREFIX, _IK_RANGES,
@@ -265,6 +287,8 @@ class NodeConfig:
         ik_weights: Weights and iteration settings of the IK.
         robot: Frame names of the robot; ``characteristic_length`` 0 means derived from the
             URDF (:func:`load_configured_robot`).
+        derived: ``{parameter: value}`` of the parameters given as 0 and derived from the
+            robot (:func:`resolve_derived`), e.g. ``{'start.com_height': 0.637}``.
     """
 
     params: HopParams
@@ -281,11 +305,13 @@ class NodeConfig:
     lookahead: bool = True
     contact_sensing: bool = False
     robot: RobotFrames = None  # type: ignore[assignment]  # set in __post_init__
+    derived: Mapping[str, float] = None  # type: ignore[assignment]  # set in __post_init__
 
     def __post_init__(self) -> None:
-        """Default the robot frames to the shipped robot's."""
+        """Default the robot frames to the shipped robot's, ``derived`` to none."""
         if self.robot is None:
             object.__setattr__(self, 'robot', RobotFrames())
+        object.__setattr__(self, 'derived', dict(self.derived or {}))
 
     @property
     def diagnostics_every_ticks(self) -> int:
@@ -298,17 +324,24 @@ def default_values() -> dict[str, Any]:
     return {spec.name: spec.default for spec in PARAMETER_SPECS}
 
 
-def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
+def config_from_values(values: Mapping[str, Any], robot: Any = None) -> NodeConfig:
     """Build and validate the node configuration from parameter values.
+
+    Parameters of :data:`DERIVED_FROM_ROBOT` and :data:`SCALED_HEIGHTS` given as 0 are
+    derived (:func:`resolve_derived`); the values used are in ``NodeConfig.derived``.
 
     Args:
         values: ``{name: value}`` for every parameter (missing ones take their default).
+        robot: The robot the derived values come from; None: the robot the values name
+            (:func:`load_configured_robot`), loaded only if a value needs it.
 
     Returns:
         The validated configuration.
 
     Raises:
         ConfigError: An unknown name, a wrong choice or any value the dataclasses reject.
+        ModelError: A value derived from a robot that cannot be loaded or lacks what the
+            derivation needs (the message names the parameter to set instead).
     """
     unknown = sorted(set(values) - set(SPECS_BY_NAME))
     if unknown:
@@ -324,6 +357,8 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
                 and not (spec.low <= value <= spec.high)):
             raise ConfigError(f'{spec.name} must be in [{spec.low}, {spec.high}] '
                               f'{spec.unit}, got {spec.name}={value}')
+    frames = _robot_frames(merged)
+    merged, derived = resolve_derived(merged, robot, frames)
     hop = {spec.name[len(HOP_PREFIX):]: merged[spec.name] for spec in HOP_SPECS}
     hop['q'] = tuple(float(value) for value in hop['q'])
     params = HopParams(**hop)
@@ -349,14 +384,11 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     start = standing_start(feet, float(merged['start.com_height']),
                            (float(merged['start.x']), float(merged['start.y'])),
                            float(merged['start.yaw']))
-    robot = RobotFrames(str(merged['robot.left_sole_frame']),
-                        str(merged['robot.right_sole_frame']), str(merged['robot.trunk_frame']),
-                        float(merged['robot.characteristic_length']))
     return NodeConfig(params, feet, settings, int(rate), world_frame,
                       str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start,
                       str(merged['timing_log_path']), int(merged['realtime_priority']),
-                      ik_weights, bool(merged['lookahead']), robot=robot,
-                      contact_sensing=bool(merged['contact_sensing']))
+                      ik_weights, bool(merged['lookahead']), robot=frames,
+                      contact_sensing=bool(merged['contact_sensing']), derived=derived)
 
 
 @dataclass(frozen=True)
@@ -368,15 +400,25 @@ class RobotFrames:
         right_sole_frame: Frame at the centre of the right sole.
         trunk_frame: Frame whose attitude the trunk task regulates.
         characteristic_length: l of eq. 25 [m]; 0 = derived from the URDF.
+        left_sole_parent: Frame the left sole frame is added on ('' = in the URDF).
+        right_sole_parent: Frame the right sole frame is added on.
+        sole_offset_xyz: Left sole frame in its parent [m] (right: y negated).
+        reference_posture: ``'joint: angle, ...'`` [rad]; '' = derived from the ranges.
+        locked_joints: ``'joint: angle, ...'`` [rad] held fixed.
     """
 
     left_sole_frame: str = 'l_sole'
     right_sole_frame: str = 'r_sole'
     trunk_frame: str = 'torso'
     characteristic_length: float = 0.0
+    left_sole_parent: str = ''
+    right_sole_parent: str = ''
+    sole_offset_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    reference_posture: str = ''
+    locked_joints: str = ''
 
     def __post_init__(self) -> None:
-        """Check the names are not empty and the length is finite and >= 0."""
+        """Check the names are not empty, the length >= 0, the posture strings parse."""
         for name in ('left_sole_frame', 'right_sole_frame', 'trunk_frame'):
             if not getattr(self, name):
                 raise ConfigError(f'robot.{name} must name a frame of the URDF, got an empty '
@@ -384,34 +426,155 @@ class RobotFrames:
         if not (math.isfinite(self.characteristic_length) and self.characteristic_length >= 0):
             raise ConfigError(f'robot.characteristic_length must be >= 0 m (0 = from the '
                               f'URDF), got {self.characteristic_length}')
+        offset = tuple(float(v) for v in self.sole_offset_xyz)
+        if len(offset) != 3:
+            raise ConfigError(f'robot.sole_offset_xyz must be [x, y, z] [m], got {offset}')
+        object.__setattr__(self, 'sole_offset_xyz', offset)
+        try:
+            self.robot_config(1.0)
+        except BcrError as exn:
+            raise ConfigError(f'robot.*: {exn}') from exn
+
+    def robot_config(self, characteristic_length: float) -> Any:
+        """The :class:`~bcr_hop_planner.robot.model.RobotConfig` of these parameters."""
+        from bcr_hop_planner.robot.model import parse_named_angles, RobotConfig
+        return RobotConfig(
+            self.left_sole_frame, self.right_sole_frame, self.trunk_frame,
+            characteristic_length=characteristic_length,
+            left_sole_parent=self.left_sole_parent, right_sole_parent=self.right_sole_parent,
+            sole_offset_xyz=self.sole_offset_xyz,
+            posture_by_name=parse_named_angles(self.reference_posture,
+                                               'robot.reference_posture'),
+            locked_joints=parse_named_angles(self.locked_joints, 'robot.locked_joints'))
+
+
+def _robot_frames(merged: Mapping[str, Any]) -> RobotFrames:
+    return RobotFrames(str(merged['robot.left_sole_frame']),
+                       str(merged['robot.right_sole_frame']), str(merged['robot.trunk_frame']),
+                       float(merged['robot.characteristic_length']),
+                       str(merged['robot.left_sole_parent']),
+                       str(merged['robot.right_sole_parent']),
+                       tuple(merged['robot.sole_offset_xyz']),
+                       str(merged['robot.reference_posture']),
+                       str(merged['robot.locked_joints']))
+
+
+def resolve_urdf_path(urdf_path: str) -> str:
+    """The URDF file ``urdf_path`` names: as given if it exists, else under a ``share/`` folder.
+
+    A relative path that does not exist from the working directory is looked up under
+    ``share/`` of each ``AMENT_PREFIX_PATH`` entry, of ``sys.prefix`` and of the Python
+    environment's ``cmeel.prefix`` (where the example-robot-data wheel installs), so a params
+    file can name ``example-robot-data/robots/...`` without an absolute path.
+
+    Raises:
+        ModelError: No such file (the message lists where it looked).
+    """
+    import os
+    import sys
+    import sysconfig
+
+    from bcr_hop_planner.exceptions import ModelError
+    if os.path.isfile(urdf_path) or os.path.isabs(urdf_path):
+        return urdf_path
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    prefixes += [sys.prefix, os.path.join(sysconfig.get_paths()['purelib'], 'cmeel.prefix')]
+    tried = [os.path.join(prefix, 'share', urdf_path) for prefix in prefixes]
+    for candidate in tried:
+        if os.path.isfile(candidate):
+            return candidate
+    raise ModelError(f'urdf_path={urdf_path!r} not found, neither from the working directory '
+                     f'nor at {tried}')
+
+
+def load_robot_from_frames(frames: RobotFrames, urdf_path: str = '',
+                           urdf_xml: Optional[str] = None) -> Any:
+    """Load a robot with the ``robot.*`` parameters (see :func:`load_configured_robot`)."""
+    from dataclasses import replace
+
+    from bcr_hop_planner.robot.model import default_urdf_path, describe, load_robot, RobotModel
+    source = ({'urdf_xml': urdf_xml} if urdf_xml is not None
+              else {'urdf_path': resolve_urdf_path(urdf_path) if urdf_path
+                    else default_urdf_path()})
+    robot_config = frames.robot_config(frames.characteristic_length or 1.0)
+    robot = load_robot(**source, config=robot_config)
+    if frames.characteristic_length == 0.0:  # the same parsed model, with l from its height
+        robot = RobotModel(robot.model, replace(
+            robot_config, characteristic_length=float(describe(robot)['height_upright_m'])),
+            robot.urdf_xml, robot.model_urdf_xml, robot.urdf_path)
+    return robot
 
 
 def load_configured_robot(config: NodeConfig, urdf_xml: Optional[str] = None) -> Any:
-    """Load the node's robot with the ``robot.*`` frames.
+    """Load the node's robot with the ``robot.*`` parameters.
 
     The URDF is ``urdf_xml`` (a robot_description message) if given, else ``urdf_path``, else
-    the shipped robot's.
+    the shipped robot's. Sole frames are added when ``robot.left_sole_parent`` is set, the
+    ``robot.locked_joints`` made fixed, the posture taken from ``robot.reference_posture``.
 
     Raises:
         ModelError: Unreadable URDF, or a frame that is not in it (the message lists candidate
             frames).
     """
-    from dataclasses import replace
+    return load_robot_from_frames(config.robot, config.urdf_path, urdf_xml)
 
-    from bcr_hop_planner.robot.model import (default_urdf_path, describe, load_robot,
-                                             RobotConfig, RobotModel)
-    frames = config.robot
-    source = ({'urdf_xml': urdf_xml} if urdf_xml is not None
-              else {'urdf_path': config.urdf_path or default_urdf_path()})
-    robot_config = RobotConfig(frames.left_sole_frame, frames.right_sole_frame,
-                               frames.trunk_frame,
-                               characteristic_length=frames.characteristic_length or 1.0)
-    robot = load_robot(**source, config=robot_config)
-    if frames.characteristic_length == 0.0:  # the same parsed model, with l from its height
-        robot = RobotModel(robot.model, replace(
-            robot_config, characteristic_length=float(describe(robot)['height_upright_m'])),
-            robot.urdf_xml)
-    return robot
+
+def resolve_derived(merged: Mapping[str, Any], robot: Any = None,
+                    frames: Optional[RobotFrames] = None) -> tuple[dict[str, Any],
+                                                                   dict[str, float]]:
+    """Replace the parameters given as 0 that are derived from the robot by their values.
+
+    * ``start.com_height``: :func:`~bcr_hop_planner.robot.derived.standing_com_height`;
+    * ``feet.length`` / ``feet.width``: :func:`~bcr_hop_planner.robot.derived.sole_size`
+      (the collision primitives on the sole plane); ``feet.half_separation``:
+      :func:`~bcr_hop_planner.robot.derived.half_separation`;
+    * ``hop.z1``, ``hop.z2``, ``hop.zT``: the shipped robot's times ``start.com_height /
+      0.26`` (:func:`~bcr_hop_planner.robot.derived.scaled_heights`);
+    * the auto-timing bounds ``hop.max_takeoff_duration`` ... ``hop.max_com_offset``:
+      :func:`~bcr_hop_planner.robot.hop_bounds.hop_bounds` at the COM height ``hop.z1``.
+
+    Args:
+        merged: Every parameter's value.
+        robot: The robot; None: loaded from ``urdf_path`` and ``robot.*`` if needed.
+        frames: The ``robot.*`` parameters of ``merged`` (built from it if None).
+
+    Returns:
+        (the values with the derived ones filled in, ``{name: derived value}``).
+    """
+    out = dict(merged)
+    derived: dict[str, float] = {}
+    needs_robot = [name for name in DERIVED_FROM_ROBOT if out[name] == 0.0]
+    if not needs_robot and not any(out[name] == 0.0 for name in SCALED_HEIGHTS):
+        return out, derived
+    if needs_robot and robot is None:
+        robot = load_robot_from_frames(frames or _robot_frames(out), str(out['urdf_path']))
+    from bcr_hop_planner.robot import derived as robot_derived
+    from bcr_hop_planner.robot.hop_bounds import hop_bounds
+
+    def fill(name: str, value: float) -> None:
+        out[name] = derived[name] = float(value)
+
+    if out['start.com_height'] == 0.0:
+        fill('start.com_height', robot_derived.standing_com_height(robot))
+    if out['feet.length'] == 0.0 or out['feet.width'] == 0.0:
+        length, width = robot_derived.sole_size(robot)
+        for name, value in (('feet.length', length), ('feet.width', width)):
+            if out[name] == 0.0:
+                fill(name, value)
+    if out['feet.half_separation'] == 0.0:
+        fill('feet.half_separation', robot_derived.half_separation(robot))
+    scaled = robot_derived.scaled_heights(float(out['start.com_height']))
+    for name in SCALED_HEIGHTS:
+        if out[name] == 0.0:
+            fill(name, scaled[name[len(HOP_PREFIX):]])
+    bounds = [name for name in DERIVED_FROM_ROBOT if name.startswith(HOP_PREFIX)
+              and out[name] == 0.0]
+    if bounds:
+        values = hop_bounds(robot, com_height=float(out['hop.z1']),
+                            gravity=float(out['hop.gravity']))
+        for name in bounds:
+            fill(name, values[name[len(HOP_PREFIX):]])
+    return out, derived
 
 
 def declare_parameters(node: Any) -> NodeConfig:

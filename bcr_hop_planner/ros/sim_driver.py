@@ -245,7 +245,8 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
                 settle_time: float = 0.3, frame_rate_hz: float = 0.0, on_frame=None,
                 timeout: float = 120.0, node_ik_weights='node',
                 message_timeout: float = 10.0, clock_step_ticks: int = 5,
-                contact_sensing: bool = False, foot_poses: bool = True) -> SimResult:
+                contact_sensing: bool = False, foot_poses: bool = True,
+                node_parameters: Optional[dict] = None) -> SimResult:
     """Hop the simulated robot through ``goals`` with the ROS planner node in the loop.
 
     Args:
@@ -272,6 +273,9 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
             ``right_foot_pose`` with each COM estimate, so that the node plans each hop from
             the measured take-off soles; False: from its reference soles (the planned
             landings).
+        node_parameters: ``{name: value}`` for the node (a params file: another robot); the
+            simulated robot is then the node's (its URDF, sole frames, ``feet.*`` and
+            ``start.*``), ``sim_config`` as given.
 
     Returns:
         The per-hop metrics and the acceptance verdict (as :func:`run_closed_loop`).
@@ -306,6 +310,9 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
             weights = node_ik_weights
             overrides += [Parameter(f'ik.{name}', value=getattr(weights, name))
                           for name in _PASSED_IK_WEIGHTS]
+        overrides += [Parameter(name, value=value) for name, value in
+                      (node_parameters or {}).items() if not (
+                          weights is not None and name[len('ik.'):] in _PASSED_IK_WEIGHTS)]
         node = HopPlannerNode(context=context, parameter_overrides=overrides)
         config = node.config
         if weights is not None and getattr(config, 'ik_weights', None) is not None:
@@ -317,8 +324,11 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
         rate = int(round(config.control_rate_hz))
         if abs(rate - sim_config.control_rate_hz) > 1e-9:
             sim_config = SimConfig(**{**sim_config.__dict__, 'control_rate_hz': float(rate)})
+        start = None
+        if node_parameters:
+            feet, start = config.feet, config.start
         loop = ClosedLoopSim(params, feet, sim_config, robot=node.controller.robot,
-                             frame_rate_hz=frame_rate_hz, on_frame=on_frame)
+                             frame_rate_hz=frame_rate_hz, on_frame=on_frame, start=start)
         driver = _Driver(context, node, loop, config.world_frame, rate, message_timeout)
         driver.publish_wrenches = bool(contact_sensing)
         driver.publish_foot_poses = bool(foot_poses)

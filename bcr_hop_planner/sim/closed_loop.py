@@ -155,7 +155,7 @@ class ClosedLoopSim:
                  sim_config: SimConfig = SimConfig(), robot=None, ik_weights=None,
                  frame_rate_hz: float = 0.0,
                  on_frame: Optional[Callable[[mujoco.MjData], None]] = None,
-                 resync: bool = False):
+                 resync: bool = False, start: Optional[StartState] = None):
         """Build the robot, stand it on the floor at the origin and settle it.
 
         Args:
@@ -169,6 +169,9 @@ class ClosedLoopSim:
             resync: Re-seed the IK with the measured configuration at each hop start; by
                 default the IK runs on its own reference throughout (as the ROS node does)
                 and only the plan starts from the measured COM state and soles.
+            start: The standing state the robot starts in (the node's ``start.*``
+                parameters); default ``standing_start(feet)`` (COM 0.26 m, the shipped
+                robot's).
         """
         from bcr_hop_planner.robot.ik import IkWeights, standing_configuration, WeightedIk
         from bcr_hop_planner.robot.model import default_robot
@@ -179,7 +182,7 @@ class ClosedLoopSim:
                 f'HopParams.gravity={params.gravity}')
         robot = default_robot() if robot is None else robot
         sim = SimModel(robot, sim_config, feet)
-        start = standing_start(feet)
+        start = standing_start(feet) if start is None else start
         q = standing_configuration(robot, start)
         # Instance attributes
         self.robot = robot
@@ -320,7 +323,8 @@ def run_closed_loop(goals: Optional[Sequence[tuple[str, HopGoal]]] = None,
                     sim_config: SimConfig = SimConfig(), pushes: Sequence[PushSpec] = (),
                     settle_time: float = 0.3, robot=None, ik_weights=None,
                     frame_rate_hz: float = 0.0,
-                    on_frame: Optional[Callable[[mujoco.MjData], None]] = None) -> SimResult:
+                    on_frame: Optional[Callable[[mujoco.MjData], None]] = None,
+                    start: Optional[StartState] = None) -> SimResult:
     """Hop the simulated robot through ``goals``, each hop planned from the measured state.
 
     Args:
@@ -334,6 +338,7 @@ def run_closed_loop(goals: Optional[Sequence[tuple[str, HopGoal]]] = None,
         ik_weights: IkWeights; default: the shipped defaults.
         frame_rate_hz: Keep qpos snapshots at this rate for rendering (0: none) [Hz].
         on_frame: Called with the MuJoCo data at each snapshot.
+        start: The standing start state; default ``standing_start(feet)``.
 
     Returns:
         The per-hop metrics and the acceptance verdict.
@@ -345,7 +350,8 @@ def run_closed_loop(goals: Optional[Sequence[tuple[str, HopGoal]]] = None,
             raise ConfigError(f'push hop_index={spec.hop_index} is not a hop of the sequence '
                               f'(0..{len(goals) - 1})')
         push_by_hop[spec.hop_index] = spec
-    loop = ClosedLoopSim(params, feet, sim_config, robot, ik_weights, frame_rate_hz, on_frame)
+    loop = ClosedLoopSim(params, feet, sim_config, robot, ik_weights, frame_rate_hz, on_frame,
+                         start=start)
     loop.hold(settle_time)
     hops, applied = [], []
     for index, (name, goal) in enumerate(goals):

@@ -1,6 +1,10 @@
-"""The shipped robot in MuJoCo, compiled from the same URDF as the pinocchio model.
+"""A robot in MuJoCo, compiled from the same URDF as its pinocchio model.
 
-MuJoCo compiles the URDF itself (:meth:`mujoco.MjSpec.from_string`); this module then edits
+MuJoCo compiles the URDF itself (:meth:`mujoco.MjSpec.from_string`): the robot's
+``model_urdf_xml`` (its locked joints fixed), with ``package://`` and relative mesh files
+resolved to absolute paths (:func:`resolve_mesh_files`: the package directory is found above
+the URDF file or in ``AMENT_PREFIX_PATH``), so another robot's collision meshes (e.g. G1's
+from example-robot-data) are loaded; this module then edits
 the spec: a free joint on the root link (floating base), a floor plane, one box per sole
 (``FootGeometry`` length x width, its bottom face on the sole frame of the pinocchio model,
 with friction), and per actuated joint a position actuator (``kp``) plus a velocity actuator
@@ -69,6 +73,10 @@ class SimConfig:
             period's velocity target (``q_k + v_k s`` at ``s`` seconds into the period), as a
             servo that interpolates its command stream does; False: hold ``q_k`` (a step
             every period, whose error ``v dt`` alone is 12 N m at 10 rad/s with kp 600).
+        kp_per_effort: > 0: every joint's position gain is this times its URDF effort
+            limit, replacing ``kp`` and the ankle gains [1/rad]; 0: uniform ``kp``.
+        kd_per_kp: With ``kp_per_effort``: every joint's velocity gain is this times its
+            position gain (a damping time constant) [s].
     """
 
     control_rate_hz: float = 500.0
@@ -88,6 +96,8 @@ class SimConfig:
     ankle_kp: float = 150.0
     ankle_kd: float = 3.75
     first_order_hold: bool = True
+    kp_per_effort: float = 0.0
+    kd_per_kp: float = 0.0
 
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
@@ -97,7 +107,7 @@ class SimConfig:
             if not math.isfinite(value) or value <= 0.0:
                 raise ConfigError(f'SimConfig.{name} must be finite and > 0, got {value!r}')
         for name in ('kd', 'armature', 'joint_damping', 'effort_scale', 'torsional_friction',
-                     'ankle_kp', 'ankle_kd'):
+                     'ankle_kp', 'ankle_kd', 'kp_per_effort', 'kd_per_kp'):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0.0:
                 raise ConfigError(f'SimConfig.{name} must be finite and >= 0, got {value!r}')
@@ -121,6 +131,100 @@ class SimConfig:
     def timestep(self) -> float:
         """Physics step [s]."""
         return self.control_dt / int(self.substeps)
+
+
+#: Position gain per unit effort limit of :func:`scaled_sim_config`: the shipped robot's knee
+#: (kp 600 N m/rad for 12 N m) [1/rad].
+KP_PER_EFFORT = 50.0
+#: Damping time constant kd / kp of the shipped robot (6 / 600) [s], at its size 0.54 m.
+SHIPPED_KD_PER_KP = 0.01
+SHIPPED_CHARACTERISTIC_LENGTH = 0.54
+
+
+def scaled_sim_config(robot, config: Optional['SimConfig'] = None) -> 'SimConfig':
+    """PD gains for another robot than the shipped one, from its effort limits and size.
+
+    Each joint's ``kp = KP_PER_EFFORT x effort limit`` (a joint saturates at the same
+    position error, 1/50 rad, as the shipped robot's knee), ``kd = kd_per_kp x kp`` with
+    ``kd_per_kp = 0.01 s x sqrt(l / 0.54 m)`` (``l``: the robot's characteristic length):
+    dynamic similarity, times grow as the square root of the size. Everything else is
+    ``config``'s.
+
+    Args:
+        robot: The RobotModel.
+        config: The settings to start from (default ``SimConfig()``).
+    """
+    config = SimConfig() if config is None else config
+    size = float(robot.characteristic_length) / SHIPPED_CHARACTERISTIC_LENGTH
+    fields = dict(config.__dict__)
+    fields.update(kp_per_effort=KP_PER_EFFORT,
+                  kd_per_kp=SHIPPED_KD_PER_KP * math.sqrt(size))
+    return SimConfig(**fields)
+
+
+def _package_dirs(urdf_path: Optional[str], package: str) -> list[str]:
+    import os
+    found = []
+    if urdf_path:
+        folder = os.path.dirname(os.path.abspath(urdf_path))
+        while True:
+            if os.path.basename(folder) == package:
+                found.append(folder)
+            candidate = os.path.join(folder, 'share', package)
+            if os.path.isdir(candidate):
+                found.append(candidate)
+            parent = os.path.dirname(folder)
+            if parent == folder:
+                break
+            folder = parent
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidate = os.path.join(prefix, 'share', package)
+        if prefix and os.path.isdir(candidate):
+            found.append(candidate)
+    return found
+
+
+def resolve_mesh_files(urdf_xml: str, urdf_path: Optional[str] = None) -> str:
+    """Return the URDF text with every mesh ``filename`` an absolute path to an existing file.
+
+    ``package://PKG/REST`` is looked up as ``D/REST`` for each directory ``D`` named ``PKG``
+    above the URDF file, each ``share/PKG`` above it, and each ``share/PKG`` of
+    ``AMENT_PREFIX_PATH``; a relative name is relative to the URDF file's directory.
+
+    Raises:
+        ModelError: A mesh that none of these places holds (the message lists where it
+            looked).
+    """
+    import os
+    import xml.etree.ElementTree as ElementTree
+
+    root = ElementTree.fromstring(urdf_xml.encode('utf-8'))
+    meshes = list(root.iter('mesh'))
+    if not meshes:
+        return urdf_xml
+    base = os.path.dirname(os.path.abspath(urdf_path)) if urdf_path else os.getcwd()
+    for mesh in meshes:
+        name = mesh.get('filename', '')
+        if name.startswith('package://'):
+            package, _, rest = name[len('package://'):].partition('/')
+            tried = [os.path.join(folder, rest) for folder in _package_dirs(urdf_path, package)]
+        elif name.startswith('file://'):
+            tried = [name[len('file://'):]]
+        else:
+            tried = [name if os.path.isabs(name) else os.path.join(base, name)]
+        path = next((candidate for candidate in tried if os.path.isfile(candidate)), None)
+        if path is None:
+            raise ModelError(f'mesh {name!r} of the URDF not found (looked at {tried}); give '
+                             'the URDF as a file inside its package, or set AMENT_PREFIX_PATH')
+        mesh.set('filename', os.path.abspath(path))
+    extension = root.find('mujoco')
+    if extension is None:
+        extension = ElementTree.SubElement(root, 'mujoco')
+    compiler = extension.find('compiler')
+    if compiler is None:
+        compiler = ElementTree.SubElement(extension, 'compiler')
+    compiler.set('strippath', 'false')
+    return ElementTree.tostring(root, encoding='unicode')
 
 
 @dataclass(frozen=True)
@@ -182,7 +286,8 @@ class SimModel:
             robot: A ``bcr_hop_planner.robot.model.RobotModel``.
             config: Physics and actuator settings.
             feet: Sole size of the boxes added under the sole frames.
-            urdf_xml: URDF text of ``robot``; default: the file ``default_urdf_path()``.
+            urdf_xml: URDF text of ``robot``; default: ``robot.model_urdf_xml`` (its meshes
+                resolved, :func:`resolve_mesh_files`), else the file ``default_urdf_path()``.
 
         Raises:
             ConfigError: Bad ``config``.
@@ -190,6 +295,8 @@ class SimModel:
         """
         if not isinstance(config, SimConfig):
             raise ConfigError(f'config must be a SimConfig, got {type(config).__name__}')
+        if urdf_xml is None and getattr(robot, 'model_urdf_xml', None) is not None:
+            urdf_xml = resolve_mesh_files(robot.model_urdf_xml, robot.urdf_path)
         if urdf_xml is None:
             from bcr_hop_planner.robot.model import default_urdf_path
             with open(default_urdf_path(), encoding='utf-8') as stream:
@@ -270,7 +377,10 @@ class SimModel:
         efforts = np.asarray(robot.joint_effort_limit, dtype=float)
         for index, name in enumerate(robot.joint_names):
             kp, kd = config.kp, config.kd
-            if name in ankle_joints:
+            if config.kp_per_effort > 0.0 and efforts[index] > 0.0:
+                kp = config.kp_per_effort * efforts[index]
+                kd = config.kd_per_kp * kp
+            elif name in ankle_joints:
                 kp = config.ankle_kp or kp
                 kd = config.ankle_kd or kd
             joint = spec.joint(name)
