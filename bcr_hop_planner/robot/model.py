@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from bcr_hop_planner.exceptions import ModelError
+from bcr_hop_planner.robot.urdf_edit import _named_angles, lock_joints, parse_named_angles
 
 #: Fraction of the way from the neutral joint position to the middle of the joint range used as
 #: the posture reference when the config gives none (bends knees away from their singularity).
@@ -116,87 +117,6 @@ class RobotConfig:
             object.__setattr__(self, 'reference_posture', posture)
 
 
-def _named_angles(what: str, pairs) -> tuple[tuple[str, float], ...]:
-    """Validate ``((name, angle), ...)``: strings, finite angles, each name once."""
-    try:
-        out = tuple((str(name), float(angle)) for name, angle in pairs)
-    except (TypeError, ValueError) as exn:
-        raise ModelError(f'{what} must be (joint name, angle [rad]) pairs, got {pairs!r}') \
-            from exn
-    names = [name for name, _ in out]
-    if len(set(names)) != len(names) or not all(names):
-        raise ModelError(f'{what} must name each joint once, got {names}')
-    if not all(math.isfinite(angle) for _, angle in out):
-        raise ModelError(f'{what} angles must be finite, got {out!r}')
-    return out
-
-
-def parse_named_angles(text: str, what: str = 'angles') -> tuple[tuple[str, float], ...]:
-    """Parse ``'joint: angle, joint: angle'`` [rad] (the node's string parameters).
-
-    Raises:
-        ModelError: An entry that is not ``name: number``, or a name given twice.
-    """
-    pairs = []
-    for entry in (part.strip() for part in str(text).replace(';', ',').split(',')):
-        if not entry:
-            continue
-        name, sep, value = entry.partition(':')
-        try:
-            if not sep:
-                raise ValueError(entry)
-            pairs.append((name.strip(), float(value)))
-        except ValueError as exn:
-            raise ModelError(f"{what}: each entry must be 'joint: angle' [rad], got "
-                             f'{entry!r} in {text!r}') from exn
-    return _named_angles(what, pairs)
-
-
-def lock_joints(urdf_xml: str, locked: tuple[tuple[str, float], ...]) -> str:
-    """Return the URDF text with each named joint made fixed at its angle.
-
-    A revolute joint at angle a becomes a fixed joint whose origin is the old origin rotated
-    by a about the joint axis (a prismatic joint: translated by a along it), so every link
-    keeps the placement it had at that angle.
-
-    Raises:
-        ModelError: A name that is not a revolute, continuous or prismatic joint of the URDF.
-    """
-    if not locked:
-        return urdf_xml
-    import xml.etree.ElementTree as ElementTree
-    root = ElementTree.fromstring(urdf_xml.encode('utf-8'))
-    joints = {joint.get('name'): joint for joint in root.iter('joint')}
-    movable = sorted(name for name, joint in joints.items()
-                     if joint.get('type') in ('revolute', 'continuous', 'prismatic'))
-    for name, angle in locked:
-        joint = joints.get(name)
-        if joint is None or joint.get('type') not in ('revolute', 'continuous', 'prismatic'):
-            raise ModelError(f'locked joint {name!r} is not a movable joint of the URDF; '
-                             f'movable joints: {movable}')
-        origin = joint.find('origin')
-        if origin is None:
-            origin = ElementTree.SubElement(joint, 'origin')
-        xyz = np.array([float(v) for v in origin.get('xyz', '0 0 0').split()])
-        rpy = [float(v) for v in origin.get('rpy', '0 0 0').split()]
-        axis_element = joint.find('axis')
-        axis = np.array([1.0, 0.0, 0.0]) if axis_element is None else np.array(
-            [float(v) for v in axis_element.get('xyz', '1 0 0').split()])
-        axis = axis / np.linalg.norm(axis)
-        rotation = pin.rpy.rpyToMatrix(*rpy)
-        if joint.get('type') == 'prismatic':
-            xyz = xyz + rotation @ (axis * angle)
-        else:
-            rotation = rotation @ pin.exp3(axis * angle)
-        origin.set('xyz', ' '.join(repr(float(v)) for v in xyz))
-        origin.set('rpy', ' '.join(repr(float(v)) for v in pin.rpy.matrixToRpy(rotation)))
-        joint.set('type', 'fixed')
-        for tag in ('axis', 'limit', 'dynamics', 'mimic', 'safety_controller', 'calibration'):
-            for element in joint.findall(tag):
-                joint.remove(element)
-    return ElementTree.tostring(root, encoding='unicode')
-
-
 _SOLE_WORDS = ('sole', 'foot', 'ankle', 'toe')
 _TRUNK_WORDS = ('torso', 'trunk', 'pelvis', 'chest', 'waist', 'base')
 MAX_CANDIDATES = 16
@@ -207,7 +127,8 @@ def candidate_frames(model: pin.Model, key: str) -> list[str]:
 
     Sole frames: names with sole, foot, ankle or toe, and the frames of the leaf joints (the
     ends of the kinematic tree: feet, hands). Trunk frame: names with torso, trunk, pelvis,
-    chest, waist or base, and the frames on the floating base. At most 16, sorted.
+    chest, waist or base, and the frames on the floating base. At most 16: the names with
+    those words first (sorted), then the others (sorted).
 
     Args:
         model: The pinocchio model.
@@ -219,10 +140,10 @@ def candidate_frames(model: pin.Model, key: str) -> list[str]:
         words = _SOLE_WORDS
         parents = {int(model.parents[j]) for j in range(1, model.njoints)}
         joints = {j for j in range(2, model.njoints) if j not in parents}
-    names = {f.name for f in model.frames if any(w in f.name.lower() for w in words)}
-    names |= {f.name for f in model.frames if int(f.parentJoint) in joints
-              and f.type == pin.FrameType.BODY}
-    return sorted(names)[:MAX_CANDIDATES]
+    named = sorted({f.name for f in model.frames if any(w in f.name.lower() for w in words)})
+    ends = sorted({f.name for f in model.frames if int(f.parentJoint) in joints
+                   and f.type == pin.FrameType.BODY} - set(named))
+    return (named + ends)[:MAX_CANDIDATES]
 
 
 def _with_sole_frames(model: pin.Model, config: RobotConfig) -> pin.Model:

@@ -1,10 +1,9 @@
 """A robot in MuJoCo, compiled from the same URDF as its pinocchio model.
 
 MuJoCo compiles the URDF itself (:meth:`mujoco.MjSpec.from_string`): the robot's
-``model_urdf_xml`` (its locked joints fixed), with ``package://`` and relative mesh files
-resolved to absolute paths (:func:`resolve_mesh_files`: the package directory is found above
-the URDF file or in ``AMENT_PREFIX_PATH``), so another robot's collision meshes (e.g. G1's
-from example-robot-data) are loaded; this module then edits
+``model_urdf_xml`` (its locked joints fixed), its mesh files made absolute paths
+(:func:`~bcr_hop_planner.sim.meshes.resolve_mesh_files`), so another robot's collision meshes
+(e.g. G1's from example-robot-data) are loaded; this module then edits
 the spec: a free joint on the root link (floating base), a floor plane, one box per sole
 (``FootGeometry`` length x width, its bottom face on the sole frame of the pinocchio model,
 with friction), and per actuated joint a position actuator (``kp``) plus a velocity actuator
@@ -37,6 +36,7 @@ import pinocchio as pin
 
 from bcr_hop_planner.planning.config import FootGeometry, FootPose
 from bcr_hop_planner.exceptions import ConfigError, ModelError
+from bcr_hop_planner.sim.meshes import resolve_mesh_files
 
 FLOOR_NAME = 'floor'
 SOLE_GEOM_NAMES = ('left_sole_box', 'right_sole_box')
@@ -143,8 +143,7 @@ def scaled_sim_config(robot, config: Optional['SimConfig'] = None) -> 'SimConfig
     ``config``'s.
 
     Args:
-        robot: The RobotModel.
-        config: The settings to start from (default ``SimConfig()``).
+        robot: The RobotModel; config: the settings to start from (default ``SimConfig()``).
     """
     config = SimConfig() if config is None else config
     size = float(robot.characteristic_length) / SHIPPED_CHARACTERISTIC_LENGTH
@@ -152,71 +151,6 @@ def scaled_sim_config(robot, config: Optional['SimConfig'] = None) -> 'SimConfig
     fields.update(kp_per_effort=KP_PER_EFFORT,
                   kd_per_kp=SHIPPED_KD_PER_KP * math.sqrt(size))
     return SimConfig(**fields)
-
-
-def _package_dirs(urdf_path: Optional[str], package: str) -> list[str]:
-    import os
-    found = []
-    if urdf_path:
-        folder = os.path.dirname(os.path.abspath(urdf_path))
-        while True:
-            if os.path.basename(folder) == package:
-                found.append(folder)
-            candidate = os.path.join(folder, 'share', package)
-            if os.path.isdir(candidate):
-                found.append(candidate)
-            parent = os.path.dirname(folder)
-            if parent == folder:
-                break
-            folder = parent
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        candidate = os.path.join(prefix, 'share', package)
-        if prefix and os.path.isdir(candidate):
-            found.append(candidate)
-    return found
-
-
-def resolve_mesh_files(urdf_xml: str, urdf_path: Optional[str] = None) -> str:
-    """Return the URDF text with every mesh ``filename`` an absolute path to an existing file.
-
-    ``package://PKG/REST`` is looked up as ``D/REST`` for each directory ``D`` named ``PKG``
-    above the URDF file, each ``share/PKG`` above it, and each ``share/PKG`` of
-    ``AMENT_PREFIX_PATH``; a relative name is relative to the URDF file's directory.
-
-    Raises:
-        ModelError: A mesh that none of these places holds (the message lists where it
-            looked).
-    """
-    import os
-    import xml.etree.ElementTree as ElementTree
-
-    root = ElementTree.fromstring(urdf_xml.encode('utf-8'))
-    meshes = list(root.iter('mesh'))
-    if not meshes:
-        return urdf_xml
-    base = os.path.dirname(os.path.abspath(urdf_path)) if urdf_path else os.getcwd()
-    for mesh in meshes:
-        name = mesh.get('filename', '')
-        if name.startswith('package://'):
-            package, _, rest = name[len('package://'):].partition('/')
-            tried = [os.path.join(folder, rest) for folder in _package_dirs(urdf_path, package)]
-        elif name.startswith('file://'):
-            tried = [name[len('file://'):]]
-        else:
-            tried = [name if os.path.isabs(name) else os.path.join(base, name)]
-        path = next((candidate for candidate in tried if os.path.isfile(candidate)), None)
-        if path is None:
-            raise ModelError(f'mesh {name!r} of the URDF not found (looked at {tried}); give '
-                             'the URDF as a file inside its package, or set AMENT_PREFIX_PATH')
-        mesh.set('filename', os.path.abspath(path))
-    extension = root.find('mujoco')
-    if extension is None:
-        extension = ElementTree.SubElement(root, 'mujoco')
-    compiler = extension.find('compiler')
-    if compiler is None:
-        compiler = ElementTree.SubElement(extension, 'compiler')
-    compiler.set('strippath', 'false')
-    return ElementTree.tostring(root, encoding='unicode')
 
 
 @dataclass(frozen=True)
@@ -594,7 +528,6 @@ class SimModel:
         total = forces[left_id] + forces[right_id]
         cop = moment / total if total > 0.0 else None
         return ContactSummary(forces[left_id], forces[right_id], cop, tuple(sorted(others)))
-
 
     def sole_wrenches(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """The floor's wrench on each sole, in its sole frame: what a sole F/T sensor measures.
