@@ -23,19 +23,24 @@
       x: 0.0  # [m] initial feet midpoint x in the world frame
       y: 0.0  # [m] initial feet midpoint y in the world frame
       yaw: 0.0  # [rad] initial feet yaw
-      com_height: 0.26  # [m] initial standing COM height above the ground
+      com_height: 0.26  # [m] initial standing COM height above the ground; 0 = derived: the COM height at robot.reference_posture
     robot:
       left_sole_frame: 'l_sole'  # [-] frame at the centre of the left sole, z up, on the ground
       right_sole_frame: 'r_sole'  # [-] frame at the centre of the right sole
       trunk_frame: 'torso'  # [-] frame whose attitude the trunk task keeps upright
       characteristic_length: 0.0  # [m] l of the IK weights (eq. 25), e.g. the robot's height; 0 = derived from the URDF (height of the upright robot)
+      left_sole_parent: ''  # [-] for a URDF without sole frames: the frame (e.g. the ankle link) on which robot.left_sole_frame is added at robot.sole_offset_xyz; '' = the URDF has the sole frames
+      right_sole_parent: ''  # [-] the same for robot.right_sole_frame
+      sole_offset_xyz: [0.0, 0.0, 0.0]  # [m] position of the added left sole frame in its parent (the right one: y negated); the sole centre, on the sole plane
+      reference_posture: ''  # [rad] standing posture, 'joint: angle, ...' (joints not named: 0); '' = every joint a quarter of the way from 0 to the middle of its range
+      locked_joints: ''  # [rad] 'joint: angle, ...': joints held fixed at that angle (made fixed in the URDF: not planned, not published)
     hop:
       T1: 0.2  # [s] Lift-off time, >= MIN_PHASE_DURATION (0.01 s)
       T2: 0.3  # [s] Landing time, >= T1 + MIN_PHASE_DURATION
       T: 0.5  # [s] End of the hop (end of the landing support phase), >= T2 + MIN_PHASE_DURATION
-      z1: 0.27  # [m] COM height above the take-off ground at lift-off
-      z2: 0.28  # [m] COM height above the landing ground at landing
-      zT: 0.27  # [m] COM height above the landing ground at the end of the hop
+      z1: 0.27  # [m] COM height above the take-off ground at lift-off; 0 = the shipped robot's times start.com_height / 0.26 m
+      z2: 0.28  # [m] COM height above the landing ground at landing; 0 = the shipped robot's times start.com_height / 0.26 m
+      zT: 0.27  # [m] COM height above the landing ground at the end of the hop; 0 = the shipped robot's times start.com_height / 0.26 m
       beta: 1.5  # [-] ZMP convergence rate of eq. 13 relative to omega, > 0 and != 1
       q: [1.0, 2.0, 0.2, 0.1]  # [-] Diagonal of the relaxation weight Q of eq. 19 (xZ0, xZT, xT, vT/wT), all > 0
       lift_height: 0.02  # [m] Foot lift height hK during flight, above the higher ground, >= 0
@@ -56,16 +61,16 @@
       reference_blend_max_offset: 0.001  # [m] Largest COM position difference (estimate - reference) that is blended, >= 0; beyond it the reference steps onto the estimate (a real deviation: the robot's feet or a push; the step resets the tracking error)
       reference_blend_max_velocity: 0.05  # [m/s] The same for the COM velocity difference, >= 0
       timing: 'auto'  # [-] 'auto' (a goal the given T1, T2, T cannot reach gets the fastest timing within the bounds below, and ZMP targets anywhere in the feet) or 'fixed' (the given timing only, the paper's method) (auto | fixed)
-      max_takeoff_duration: 0.4  # [s] Auto timing: longest take-off support T1, > 0
-      max_landing_duration: 0.4  # [s] Auto timing: longest landing support T - T2, > 0
-      max_flight_apex: 0.045  # [m] Auto timing: highest rise of the COM above its lift-off height in flight, > 0; it bounds the flight time T2 - T1
-      min_com_height: 0.2  # [m] Auto timing: squat depth, the lowest COM height above the ground in a support phase, > 0
-      max_com_height: 0.288  # [m] Auto timing: leg extension, the highest COM height above the ground in a support phase, > min_com_height
-      max_com_offset: 0.089  # [m] Auto timing: largest horizontal distance of the COM from the feet midpoint at lift-off and at landing (the legs' reach), > 0
+      max_takeoff_duration: 0.4  # [s] Auto timing: longest take-off support T1, > 0; 0 = derived from the legs (robot/hop_bounds.py)
+      max_landing_duration: 0.4  # [s] Auto timing: longest landing support T - T2, > 0; 0 = derived from the legs (robot/hop_bounds.py)
+      max_flight_apex: 0.045  # [m] Auto timing: highest rise of the COM above its lift-off height in flight, > 0; it bounds the flight time T2 - T1; 0 = derived from the legs (robot/hop_bounds.py)
+      min_com_height: 0.2  # [m] Auto timing: squat depth, the lowest COM height above the ground in a support phase, > 0; 0 = derived from the legs (robot/hop_bounds.py)
+      max_com_height: 0.288  # [m] Auto timing: leg extension, the highest COM height above the ground in a support phase, > min_com_height; 0 = derived from the legs (robot/hop_bounds.py)
+      max_com_offset: 0.089  # [m] Auto timing: largest horizontal distance of the COM from the feet midpoint at lift-off and at landing (the legs' reach), > 0; 0 = derived from the legs (robot/hop_bounds.py)
     feet:
-      length: 0.1  # [m] Sole length along the foot's x axis, > 0
-      width: 0.055  # [m] Sole width along the foot's y axis, > 0
-      half_separation: 0.0485  # [m] Lateral distance from the feet's midpoint to each sole centre
+      length: 0.1  # [m] Sole length along the foot's x axis, > 0; 0 = from the collision primitives on the sole plane
+      width: 0.055  # [m] Sole width along the foot's y axis, > 0; 0 = from the collision primitives on the sole plane
+      half_separation: 0.0485  # [m] Lateral distance from the feet's midpoint to each sole centre; 0 = from the sole frames at robot.reference_posture
     ik:
       com: 10.0  # [-] COM task weight; the rows are divided by the characteristic length l
       feet: 10.0  # [1/m] Sole task weight (both soles, position rows and attitude rows)

@@ -12,9 +12,8 @@ import pytest
 from bcr_hop_planner.bags.bag import flat_parameters
 from bcr_hop_planner.exceptions import BcrError, ConfigError, ModelError
 from bcr_hop_planner.planning.config import HopParams
-from bcr_hop_planner.robot import derived
 from bcr_hop_planner.robot.hop_bounds import hop_bounds
-from bcr_hop_planner.robot.model import load_robot, parse_named_angles
+from bcr_hop_planner.robot.urdf_edit import parse_named_angles
 from bcr_hop_planner.ros import params as ros_params
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'

@@ -23,6 +23,9 @@ PAGES = [README, *DOCS]
 NEEDS_NODE = '<!-- needs: planner_node -->'
 # A page linked before it exists (the real-time machinery): drop it from here once it does.
 PENDING_PAGES = {ROOT / 'docs' / 'realtime.md'}
+# Pages that exist but that the README does not link yet (README.md is the integrator's: link
+# them there, then empty this set).
+PENDING_README_LINKS = {'robots.md'}
 PENDING_COMMANDS: set[str] = set()
 INTERNAL_WORDS = re.compile(r'issue \d|\bmine\b|criteria of|\bsessions?\b|helper engineer',
                             re.IGNORECASE)
@@ -275,6 +278,10 @@ def test_every_relative_link_and_image_resolves():
 def test_every_docs_page_is_linked_from_the_readme():
     readme = read(README)
     for path in [*DOCS, *PENDING_PAGES]:
+        if path.name in PENDING_README_LINKS:
+            assert f'](docs/{path.name})' not in readme, f'{path.name}: linked, drop it from ' \
+                'PENDING_README_LINKS'
+            continue
         assert f'](docs/{path.name})' in readme, path.name
 
 

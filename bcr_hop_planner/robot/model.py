@@ -23,7 +23,8 @@ import numpy as np
 import pinocchio as pin
 
 from bcr_hop_planner.exceptions import ModelError
-from bcr_hop_planner.robot.urdf_edit import _named_angles, lock_joints, parse_named_angles
+from bcr_hop_planner.robot.urdf_edit import _named_angles, lock_joints
+from bcr_hop_planner.robot.urdf_edit import parse_named_angles  # noqa: F401  (re-exported)
 
 #: Fraction of the way from the neutral joint position to the middle of the joint range used as
 #: the posture reference when the config gives none (bends knees away from their singularity).
