@@ -25,8 +25,9 @@
       reference_posture: 'left_hip_pitch_joint: -0.7, left_knee_joint: 1.4,
         left_ankle_pitch_joint: -0.7, right_hip_pitch_joint: -0.7, right_knee_joint: 1.4,
         right_ankle_pitch_joint: -0.7'
-      # waist and arms held (17 joints): the 12 leg joints hop. With them free, the IK moves
-      # the 17 kg upper body on 35 N m waist motors and 5-25 N m arm motors, which saturate.
+      # waist and arms held (17 joints): the 12 leg joints hop. The arms may be freed with
+      # ik.upper_body_motion_cost 1e-2 (their angles then go into reference_posture); the
+      # waist may not: its 35 N m pitch motor cannot carry the 17 kg upper body (docs/robots.md).
       locked_joints: 'waist_yaw_joint: 0.0, waist_roll_joint: 0.0, waist_pitch_joint: 0.0,
         left_shoulder_pitch_joint: 0.0, left_shoulder_roll_joint: 0.2,
         left_shoulder_yaw_joint: 0.0, left_elbow_joint: 0.6, left_wrist_roll_joint: 0.0,
@@ -53,4 +54,6 @@
       max_hop_distance: 0.2
       lift_height: 0.04
     ik:
-      trunk_attitude: 0.1
+      # the middle of the window that passes every bcr-hop sim run of docs/robots.md: 0.03-0.07
+      # (0.01: the in-place hop lands 15-20 mm off; 0.1: --contact and --sequence-scale 2 fail)
+      trunk_attitude: 0.05

@@ -171,10 +171,64 @@ def test_mujoco_builds_g1_from_its_urdf_with_meshes_sole_boxes_and_effort_scaled
     del mujoco
 
 
-def test_g1_hops_the_demo_sequence_in_mujoco_in_process():
+def run_g1_sim(*extra: str, params_file: Path = CONFIG / 'g1.yaml') -> tuple[int, dict]:
+    """``bcr-hop sim --params-file config/g1.yaml --json [extra]``: exit code and report."""
+    import io
+    import json
+    from contextlib import redirect_stdout
+
     from bcr_hop_planner.cli.main import main
-    code = main(['sim', '--params-file', str(CONFIG / 'g1.yaml'), '--no-ros', '--json'])
-    assert code == 0
+    out = io.StringIO()
+    with redirect_stdout(out):
+        code = main(['sim', '--params-file', str(params_file), '--json', *extra])
+    return code, json.loads(out.getvalue())
+
+
+def assert_g1_hopped_the_demo(code: int, report: dict, joints: int = 12) -> None:
+    from bcr_hop_planner.sim.monitor import MAX_LANDING_ERROR, MAX_TILT_DEG
+    assert report['robot']['name'] == 'g1_29dof_rev_1_0' and report['robot']['joints'] == joints
+    assert [hop['name'] for hop in report['hops']] == [
+        'forward', 'backward', 'lateral', 'diagonal', 'turn', 'in place']
+    for hop in report['hops']:
+        assert not hop['fell'] and not hop['non_sole_contact'] and hop['plan_error'] == ''
+        assert hop['landing_error'] <= MAX_LANDING_ERROR, hop
+        assert hop['max_tilt_deg'] < MAX_TILT_DEG, hop
+        assert hop['flight_time_measured'] >= 0.5 * hop['flight_time_planned'], hop
+    assert report['passed'] is True and report['failures'] == [] and code == 0
+
+
+def test_g1_hops_the_demo_sequence_in_mujoco_in_process():
+    code, report = run_g1_sim('--no-ros')
+    assert report['mode'] == 'no-ros'
+    assert_g1_hopped_the_demo(code, report)
+
+
+def test_g1_hops_with_its_arms_free_given_a_large_upper_body_motion_cost(tmp_path):
+    import yaml
+    document = yaml.safe_load((CONFIG / 'g1.yaml').read_text('utf8'))
+    parameters = document['/**']['ros__parameters']
+    locked = dict(parse_named_angles(parameters['robot']['locked_joints']))
+    posture = dict(parse_named_angles(parameters['robot']['reference_posture']))
+    arms = {name: angle for name, angle in locked.items() if 'waist' not in name}
+    assert len(arms) == 14
+    parameters['robot']['locked_joints'] = ', '.join(
+        f'{name}: {angle}' for name, angle in locked.items() if name not in arms)
+    parameters['robot']['reference_posture'] = ', '.join(
+        f'{name}: {angle}' for name, angle in {**posture, **arms}.items())
+    parameters['ik']['upper_body_motion_cost'] = 1e-2
+    path = tmp_path / 'g1_arms_free.yaml'
+    path.write_text(yaml.safe_dump(document), encoding='utf8')
+    code, report = run_g1_sim('--no-ros', params_file=path)
+    assert report['robot']['joints'] == 26
+    assert_g1_hopped_the_demo(code, report, joints=26)
+
+
+@pytest.mark.ros
+def test_g1_hops_the_demo_sequence_in_mujoco_through_the_node():
+    code, report = run_g1_sim()
+    assert report['mode'] == 'ros'
+    assert report['timing']['node_ticks'] == report['control_ticks']
+    assert_g1_hopped_the_demo(code, report)
 
 
 @pytest.mark.ros
