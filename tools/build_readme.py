@@ -190,7 +190,7 @@ def long_run_row(report: dict[str, Any], command: str) -> str:
             f'repeated) | {verdict}: landing error <= {_mm(landing)}; tilt <= {max(tilts):.1f} '
             f'deg ({sum(1 for t in tilts if t > 10.0)} hops over 10 deg); {bounced} hops '
             f'bounce; an actuator at its limit in {100 * saturated[len(saturated) // 2]:.0f} % '
-            f'(median) to {100 * saturated[-1]:.0f} % of a hop\'s steps; measured flight '
+            f'(median) to {100 * saturated[-1]:.0f} % of the steps of a hop; measured flight '
             f'{100 * min(flights):+.0f} to {100 * max(flights):+.0f} % of the plan '
             f'| landing <= 5 mm, tilt <= 10 deg, 0 bounces, flight within 3 %, actuators at '
             f'their limit <= 2 % (issue 13) | {command} |')

@@ -28,6 +28,16 @@ from bcr_hop_planner.planning.config import (FootGeometry, HopParams, SHIPPED_HO
 from bcr_hop_planner.control.controller import ControllerSettings
 from bcr_hop_planner.exceptions import BcrError, ConfigError
 from bcr_hop_planner.robot.ik import IK_METHODS, IkWeights
+from bcr_hop_planner.ros.robot_params import (DERIVED_FROM_ROBOT, load_configured_robot,
+                                              load_robot_from_frames, resolve_derived,
+                                              resolve_urdf_path, robot_frames, RobotFrames,
+                                              SCALED_HEIGHTS)
+
+# re-exported: the robot.* parameters and the derived values live in ros/robot_params.py
+__all__ = ['config_from_values', 'declare_parameters', 'DERIVED_FROM_ROBOT',
+           'load_configured_robot', 'load_robot_from_frames', 'NodeConfig', 'PARAMETER_SPECS',
+           'resolve_derived', 'resolve_urdf_path', 'robot_frames', 'RobotFrames',
+           'SCALED_HEIGHTS', 'validate_changes']
 
 HOP_PREFIX = 'hop.'
 FEET_PREFIX = 'feet.'
@@ -93,14 +103,14 @@ class ParamSpec:
 # listed get no ROS range and are checked by the dataclass only.
 _RANGES: dict[str, tuple[float, float]] = {
     'T1': (0.01, 5.0), 'T2': (0.02, 5.0), 'T': (0.03, 10.0),
-    'z1': (0.01, 3.0), 'z2': (0.01, 3.0), 'zT': (0.01, 3.0), 'beta': (0.01, 50.0),
+    'z1': (0.0, 3.0), 'z2': (0.0, 3.0), 'zT': (0.0, 3.0), 'beta': (0.01, 50.0),
     'lift_height': (0.0, 1.0), 'gravity': (0.1, 50.0), 'zmp_margin': (0.0, 0.2),
     'fz_margin': (0.0, 50.0), 'rkg_steps_per_phase': (2, 100000), 'fz_window': (0.0, 1.0),
     'max_hop_distance': (0.0, 10.0), 'max_yaw_change': (0.0, 2.0 * math.pi),
-    'max_ground_change': (0.0, 2.0), 'max_takeoff_duration': (0.01, 5.0),
-    'max_landing_duration': (0.01, 5.0), 'max_flight_apex': (0.0, 1.0),
+    'max_ground_change': (0.0, 2.0), 'max_takeoff_duration': (0.0, 5.0),
+    'max_landing_duration': (0.0, 5.0), 'max_flight_apex': (0.0, 1.0),
     'min_com_height': (0.0, 3.0), 'max_com_height': (0.0, 3.0), 'max_com_offset': (0.0, 1.0),
-    'length': (0.01, 1.0), 'width': (0.01, 1.0), 'half_separation': (0.005, 1.0),
+    'length': (0.0, 1.0), 'width': (0.0, 1.0), 'half_separation': (0.0, 1.0),
 }
 # Ranges of the IkWeights fields (ik.<field>).
 _IK_RANGES: dict[str, tuple[float, float]] = {
@@ -155,6 +165,19 @@ def _attribute_docs(cls: type) -> dict[str, tuple[str, str]]:
 NODE_DEFAULTS = {'hop.' + name: value for name, value in SHIPPED_HOP_PARAMS.items()}
 
 
+#: What a 0 means for the node's parameters derived from the robot (:func:`resolve_derived`).
+_DERIVED_NOTES = {
+    **{f'hop.{name}': "; 0 = the shipped robot's times start.com_height / 0.26 m"
+       for name in ('z1', 'z2', 'zT')},
+    **{f'hop.{name}': '; 0 = derived from the legs (robot/hop_bounds.py)'
+       for name in ('max_takeoff_duration', 'max_landing_duration', 'max_flight_apex',
+                    'min_com_height', 'max_com_height', 'max_com_offset')},
+    'feet.length': '; 0 = from the collision primitives on the sole plane',
+    'feet.width': '; 0 = from the collision primitives on the sole plane',
+    'feet.half_separation': '; 0 = from the sole frames at robot.reference_posture',
+}
+
+
 def _dataclass_specs(cls: type, prefix: str,
                      ranges: Mapping[str, tuple[float, float]] = _RANGES,
                      read_only: bool = False) -> list[ParamSpec]:
@@ -164,6 +187,7 @@ def _dataclass_specs(cls: type, prefix: str,
     for item in fields(cls):
         unit, description = docs.get(item.name, ('-', item.name.replace('_', ' ')))
         low, high = ranges.get(item.name, (None, None))
+        description += _DERIVED_NOTES.get(prefix + item.name, '')
         default = NODE_DEFAULTS.get(prefix + item.name, getattr(defaults, item.name))
         if isinstance(default, tuple):
             default = [float(value) for value in default]
@@ -220,8 +244,8 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('start.y', 0.0, 'm', 'initial feet midpoint y in the world frame',
               -1000.0, 1000.0, True),
     ParamSpec('start.yaw', 0.0, 'rad', 'initial feet yaw', -math.pi, math.pi, True),
-    ParamSpec('start.com_height', 0.26, 'm', 'initial standing COM height above the ground',
-              0.05, 3.0, True),
+    ParamSpec('start.com_height', 0.26, 'm', 'initial standing COM height above the ground; '
+              '0 = derived: the COM height at robot.reference_posture', 0.0, 3.0, True),
 )
 # The robot's frames (any URDF): validated when the robot is loaded, where a wrong name gets an
 # error that lists candidate frames.
@@ -235,6 +259,20 @@ ROBOT_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('robot.characteristic_length', 0.0, 'm', 'l of the IK weights (eq. 25), e.g. '
               "the robot's height; 0 = derived from the URDF (height of the upright robot)",
               0.0, 100.0, True),
+    ParamSpec('robot.left_sole_parent', '', '-', 'for a URDF without sole frames: the frame '
+              '(e.g. the ankle link) on which robot.left_sole_frame is added at '
+              "robot.sole_offset_xyz; '' = the URDF has the sole frames", read_only=True),
+    ParamSpec('robot.right_sole_parent', '', '-', 'the same for robot.right_sole_frame',
+              read_only=True),
+    ParamSpec('robot.sole_offset_xyz', [0.0, 0.0, 0.0], 'm', 'position of the added left sole '
+              'frame in its parent (the right one: y negated); the sole centre, on the sole '
+              'plane', read_only=True),
+    ParamSpec('robot.reference_posture', '', 'rad', "standing posture, 'joint: angle, ...' "
+              "(joints not named: 0); '' = every joint a quarter of the way from 0 to the "
+              'middle of its range', read_only=True),
+    ParamSpec('robot.locked_joints', '', 'rad', "'joint: angle, ...': joints held fixed at "
+              'that angle (made fixed in the URDF: not planned, not published)',
+              read_only=True),
 )
 HOP_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(HopParams, HOP_PREFIX))
 FEET_SPECS: tuple[ParamSpec, ...] = tuple(_dataclass_specs(FootGeometry, FEET_PREFIX))
@@ -265,6 +303,8 @@ class NodeConfig:
         ik_weights: Weights and iteration settings of the IK.
         robot: Frame names of the robot; ``characteristic_length`` 0 means derived from the
             URDF (:func:`load_configured_robot`).
+        derived: ``{parameter: value}`` of the parameters given as 0 and derived from the
+            robot (:func:`resolve_derived`), e.g. ``{'start.com_height': 0.637}``.
     """
 
     params: HopParams
@@ -281,11 +321,13 @@ class NodeConfig:
     lookahead: bool = True
     contact_sensing: bool = False
     robot: RobotFrames = None  # type: ignore[assignment]  # set in __post_init__
+    derived: Mapping[str, float] = None  # type: ignore[assignment]  # set in __post_init__
 
     def __post_init__(self) -> None:
-        """Default the robot frames to the shipped robot's."""
+        """Default the robot frames to the shipped robot's, ``derived`` to none."""
         if self.robot is None:
             object.__setattr__(self, 'robot', RobotFrames())
+        object.__setattr__(self, 'derived', dict(self.derived or {}))
 
     @property
     def diagnostics_every_ticks(self) -> int:
@@ -298,17 +340,24 @@ def default_values() -> dict[str, Any]:
     return {spec.name: spec.default for spec in PARAMETER_SPECS}
 
 
-def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
+def config_from_values(values: Mapping[str, Any], robot: Any = None) -> NodeConfig:
     """Build and validate the node configuration from parameter values.
+
+    Parameters of :data:`DERIVED_FROM_ROBOT` and :data:`SCALED_HEIGHTS` given as 0 are
+    derived (:func:`resolve_derived`); the values used are in ``NodeConfig.derived``.
 
     Args:
         values: ``{name: value}`` for every parameter (missing ones take their default).
+        robot: The robot the derived values come from; None: the robot the values name
+            (:func:`load_configured_robot`), loaded only if a value needs it.
 
     Returns:
         The validated configuration.
 
     Raises:
         ConfigError: An unknown name, a wrong choice or any value the dataclasses reject.
+        ModelError: A value derived from a robot that cannot be loaded or lacks what the
+            derivation needs (the message names the parameter to set instead).
     """
     unknown = sorted(set(values) - set(SPECS_BY_NAME))
     if unknown:
@@ -324,6 +373,8 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
                 and not (spec.low <= value <= spec.high)):
             raise ConfigError(f'{spec.name} must be in [{spec.low}, {spec.high}] '
                               f'{spec.unit}, got {spec.name}={value}')
+    frames = robot_frames(merged)
+    merged, derived = resolve_derived(merged, robot, frames)
     hop = {spec.name[len(HOP_PREFIX):]: merged[spec.name] for spec in HOP_SPECS}
     hop['q'] = tuple(float(value) for value in hop['q'])
     params = HopParams(**hop)
@@ -349,69 +400,11 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     start = standing_start(feet, float(merged['start.com_height']),
                            (float(merged['start.x']), float(merged['start.y'])),
                            float(merged['start.yaw']))
-    robot = RobotFrames(str(merged['robot.left_sole_frame']),
-                        str(merged['robot.right_sole_frame']), str(merged['robot.trunk_frame']),
-                        float(merged['robot.characteristic_length']))
     return NodeConfig(params, feet, settings, int(rate), world_frame,
                       str(merged['urdf_path']), float(merged['diagnostics_rate_hz']), start,
                       str(merged['timing_log_path']), int(merged['realtime_priority']),
-                      ik_weights, bool(merged['lookahead']), robot=robot,
-                      contact_sensing=bool(merged['contact_sensing']))
-
-
-@dataclass(frozen=True)
-class RobotFrames:
-    """The ``robot.*`` parameters.
-
-    Attributes:
-        left_sole_frame: Frame at the centre of the left sole.
-        right_sole_frame: Frame at the centre of the right sole.
-        trunk_frame: Frame whose attitude the trunk task regulates.
-        characteristic_length: l of eq. 25 [m]; 0 = derived from the URDF.
-    """
-
-    left_sole_frame: str = 'l_sole'
-    right_sole_frame: str = 'r_sole'
-    trunk_frame: str = 'torso'
-    characteristic_length: float = 0.0
-
-    def __post_init__(self) -> None:
-        """Check the names are not empty and the length is finite and >= 0."""
-        for name in ('left_sole_frame', 'right_sole_frame', 'trunk_frame'):
-            if not getattr(self, name):
-                raise ConfigError(f'robot.{name} must name a frame of the URDF, got an empty '
-                                  'string')
-        if not (math.isfinite(self.characteristic_length) and self.characteristic_length >= 0):
-            raise ConfigError(f'robot.characteristic_length must be >= 0 m (0 = from the '
-                              f'URDF), got {self.characteristic_length}')
-
-
-def load_configured_robot(config: NodeConfig, urdf_xml: Optional[str] = None) -> Any:
-    """Load the node's robot with the ``robot.*`` frames.
-
-    The URDF is ``urdf_xml`` (a robot_description message) if given, else ``urdf_path``, else
-    the shipped robot's.
-
-    Raises:
-        ModelError: Unreadable URDF, or a frame that is not in it (the message lists candidate
-            frames).
-    """
-    from dataclasses import replace
-
-    from bcr_hop_planner.robot.model import (default_urdf_path, describe, load_robot,
-                                             RobotConfig, RobotModel)
-    frames = config.robot
-    source = ({'urdf_xml': urdf_xml} if urdf_xml is not None
-              else {'urdf_path': config.urdf_path or default_urdf_path()})
-    robot_config = RobotConfig(frames.left_sole_frame, frames.right_sole_frame,
-                               frames.trunk_frame,
-                               characteristic_length=frames.characteristic_length or 1.0)
-    robot = load_robot(**source, config=robot_config)
-    if frames.characteristic_length == 0.0:  # the same parsed model, with l from its height
-        robot = RobotModel(robot.model, replace(
-            robot_config, characteristic_length=float(describe(robot)['height_upright_m'])),
-            robot.urdf_xml)
-    return robot
+                      ik_weights, bool(merged['lookahead']), robot=frames,
+                      contact_sensing=bool(merged['contact_sensing']), derived=derived)
 
 
 def declare_parameters(node: Any) -> NodeConfig:

@@ -1,6 +1,9 @@
-"""The shipped robot in MuJoCo, compiled from the same URDF as the pinocchio model.
+"""A robot in MuJoCo, compiled from the same URDF as its pinocchio model.
 
-MuJoCo compiles the URDF itself (:meth:`mujoco.MjSpec.from_string`); this module then edits
+MuJoCo compiles the URDF itself (:meth:`mujoco.MjSpec.from_string`): the robot's
+``model_urdf_xml`` (its locked joints fixed), its mesh files made absolute paths
+(:func:`~bcr_hop_planner.sim.meshes.resolve_mesh_files`), so another robot's collision meshes
+(e.g. G1's from example-robot-data) are loaded; this module then edits
 the spec: a free joint on the root link (floating base), a floor plane, one box per sole
 (``FootGeometry`` length x width, its bottom face on the sole frame of the pinocchio model,
 with friction), and per actuated joint a position actuator (``kp``) plus a velocity actuator
@@ -33,94 +36,15 @@ import pinocchio as pin
 
 from bcr_hop_planner.planning.config import FootGeometry, FootPose
 from bcr_hop_planner.exceptions import ConfigError, ModelError
+from bcr_hop_planner.sim.meshes import resolve_mesh_files
+from bcr_hop_planner.sim.sim_config import (  # noqa: F401  (re-exported)
+    KP_PER_EFFORT, scaled_sim_config, SimConfig)
 
 FLOOR_NAME = 'floor'
 SOLE_GEOM_NAMES = ('left_sole_box', 'right_sole_box')
 # contype/conaffinity bits: robot geoms (2, 1) collide with the floor (1, 2), never each other.
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 2, 1
 _FLOOR_CONTYPE, _FLOOR_CONAFFINITY = 1, 2
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """Physics and actuator settings of the simulated robot.
-
-    Attributes:
-        control_rate_hz: Controller rate: the actuator targets change at this rate [Hz].
-        substeps: Physics steps per control period [-], >= 1.
-        kp: Position gain of every joint actuator [N m/rad].
-        kd: Velocity gain of every joint actuator [N m s/rad].
-        armature: Rotor inertia added to every actuated joint [kg m^2].
-        joint_damping: Passive viscous damping of every actuated joint [N m s/rad].
-        effort_scale: The total actuator torque of a joint is clamped to effort_scale x its
-            URDF effort limit [-]; 0 disables the limit.
-        friction: Sliding friction coefficient sole/floor [-].
-        torsional_friction: Torsional friction of the sole contacts [m].
-        sole_thickness: Height of each sole box above the sole plane [m].
-        contact_timeconst: Contact stiffness as MuJoCo solref time constant [s].
-        contact_dampratio: Contact damping ratio (solref) [-].
-        gravity: Gravity acceleration [m/s^2] (keep equal to HopParams.gravity).
-        feedforward: Add inverse-dynamics feed-forward torques to the PD (see
-            :mod:`bcr_hop_planner.sim.tracking`).
-        ankle_kp: Position gain of the two joints nearest each sole (the ankle), so that a
-            sole can comply and land flat [N m/rad]; 0: use ``kp``.
-        ankle_kd: Velocity gain of the ankle joints [N m s/rad]; 0: use ``kd``.
-        first_order_hold: Within a control period, move each position target along the
-            period's velocity target (``q_k + v_k s`` at ``s`` seconds into the period), as a
-            servo that interpolates its command stream does; False: hold ``q_k`` (a step
-            every period, whose error ``v dt`` alone is 12 N m at 10 rad/s with kp 600).
-    """
-
-    control_rate_hz: float = 500.0
-    substeps: int = 4
-    kp: float = 600.0
-    kd: float = 6.0
-    armature: float = 0.005
-    joint_damping: float = 0.05
-    effort_scale: float = 1.0
-    friction: float = 1.0
-    torsional_friction: float = 0.005
-    sole_thickness: float = 0.01
-    contact_timeconst: float = 0.005
-    contact_dampratio: float = 1.0
-    gravity: float = 9.8
-    feedforward: bool = True
-    ankle_kp: float = 150.0
-    ankle_kd: float = 3.75
-    first_order_hold: bool = True
-
-    def __post_init__(self) -> None:
-        """Validate every field; raise ConfigError naming the first bad one."""
-        for name in ('control_rate_hz', 'kp', 'sole_thickness', 'contact_timeconst',
-                     'contact_dampratio', 'gravity', 'friction'):
-            value = float(getattr(self, name))
-            if not math.isfinite(value) or value <= 0.0:
-                raise ConfigError(f'SimConfig.{name} must be finite and > 0, got {value!r}')
-        for name in ('kd', 'armature', 'joint_damping', 'effort_scale', 'torsional_friction',
-                     'ankle_kp', 'ankle_kd'):
-            value = float(getattr(self, name))
-            if not math.isfinite(value) or value < 0.0:
-                raise ConfigError(f'SimConfig.{name} must be finite and >= 0, got {value!r}')
-        if not isinstance(self.first_order_hold, (bool, np.bool_)):
-            raise ConfigError(f'SimConfig.first_order_hold must be a bool, got '
-                              f'{self.first_order_hold!r}')
-        if isinstance(self.substeps, bool) or int(self.substeps) != self.substeps \
-                or self.substeps < 1:
-            raise ConfigError(f'SimConfig.substeps must be an integer >= 1, got {self.substeps!r}')
-        if self.contact_timeconst < 2.0 * self.timestep:
-            raise ConfigError(
-                f'SimConfig.contact_timeconst={self.contact_timeconst} must be >= 2 physics '
-                f'steps (timestep={self.timestep}); raise substeps or the time constant')
-
-    @property
-    def control_dt(self) -> float:
-        """Control period [s]."""
-        return 1.0 / self.control_rate_hz
-
-    @property
-    def timestep(self) -> float:
-        """Physics step [s]."""
-        return self.control_dt / int(self.substeps)
 
 
 @dataclass(frozen=True)
@@ -182,7 +106,8 @@ class SimModel:
             robot: A ``bcr_hop_planner.robot.model.RobotModel``.
             config: Physics and actuator settings.
             feet: Sole size of the boxes added under the sole frames.
-            urdf_xml: URDF text of ``robot``; default: the file ``default_urdf_path()``.
+            urdf_xml: URDF text of ``robot``; default: ``robot.model_urdf_xml`` (its meshes
+                resolved, :func:`resolve_mesh_files`), else the file ``default_urdf_path()``.
 
         Raises:
             ConfigError: Bad ``config``.
@@ -190,6 +115,8 @@ class SimModel:
         """
         if not isinstance(config, SimConfig):
             raise ConfigError(f'config must be a SimConfig, got {type(config).__name__}')
+        if urdf_xml is None and getattr(robot, 'model_urdf_xml', None) is not None:
+            urdf_xml = resolve_mesh_files(robot.model_urdf_xml, robot.urdf_path)
         if urdf_xml is None:
             from bcr_hop_planner.robot.model import default_urdf_path
             with open(default_urdf_path(), encoding='utf-8') as stream:
@@ -270,7 +197,10 @@ class SimModel:
         efforts = np.asarray(robot.joint_effort_limit, dtype=float)
         for index, name in enumerate(robot.joint_names):
             kp, kd = config.kp, config.kd
-            if name in ankle_joints:
+            if config.kp_per_effort > 0.0 and efforts[index] > 0.0:
+                kp = config.kp_per_effort * efforts[index]
+                kd = config.kd_per_kp * kp
+            elif name in ankle_joints:
                 kp = config.ankle_kp or kp
                 kd = config.ankle_kd or kd
             joint = spec.joint(name)
@@ -492,7 +422,6 @@ class SimModel:
         total = forces[left_id] + forces[right_id]
         cop = moment / total if total > 0.0 else None
         return ContactSummary(forces[left_id], forces[right_id], cop, tuple(sorted(others)))
-
 
     def sole_wrenches(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """The floor's wrench on each sole, in its sole frame: what a sole F/T sensor measures.
