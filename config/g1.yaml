@@ -53,6 +53,9 @@
       max_com_offset: 0.0
       max_hop_distance: 0.2
       lift_height: 0.04
+      # the shipped robot's 30 m/s^2 force step at touchdown (config/planner.yaml) lands G1's
+      # turn 9.5 mm off with 2 bounces; without it 4.6 mm and none (bcr-hop sim, 2026-12-21)
+      touchdown_force: 0.0
     ik:
       # the middle of the window that passes every bcr-hop sim run of docs/robots.md: 0.03-0.07
       # (0.01: the in-place hop lands 15-20 mm off; 0.1: --contact and --sequence-scale 2 fail)

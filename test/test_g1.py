@@ -11,7 +11,7 @@ import pytest
 
 from bcr_hop_planner.bags.bag import flat_parameters
 from bcr_hop_planner.exceptions import BcrError, ConfigError, ModelError
-from bcr_hop_planner.planning.config import HopParams
+from bcr_hop_planner.planning.config import shipped_hop_params
 from bcr_hop_planner.robot.hop_bounds import hop_bounds
 from bcr_hop_planner.robot.urdf_edit import parse_named_angles
 from bcr_hop_planner.ros import params as ros_params
@@ -109,7 +109,7 @@ def test_derived_values_match_pinocchio_directly():
     # heights: the shipped robot's scaled by the standing COM height; bounds from the legs
     ratio = config.start.com.position_in_world[2] / 0.26
     for name in ('z1', 'z2', 'zT'):
-        assert getattr(config.params, name) == getattr(HopParams(), name) * ratio
+        assert getattr(config.params, name) == getattr(shipped_hop_params(), name) * ratio
     bounds = hop_bounds(robot, com_height=config.params.z1, gravity=config.params.gravity)
     for name in ('max_takeoff_duration', 'max_flight_apex', 'min_com_height', 'max_com_height',
                  'max_com_offset'):
@@ -120,7 +120,7 @@ def test_the_shipped_robot_keeps_its_numbers_bit_identical():
     shipped = ros_params.config_from_values({})
     assert shipped.derived == {}
     scaled = ros_params.config_from_values({'hop.z1': 0.0, 'hop.z2': 0.0, 'hop.zT': 0.0})
-    assert (scaled.params.z1, scaled.params.z2, scaled.params.zT) == (0.27, 0.28, 0.27)
+    assert (scaled.params.z1, scaled.params.z2, scaled.params.zT) == (0.25, 0.255, 0.25)
     assert replace(scaled.params) == shipped.params
 
 

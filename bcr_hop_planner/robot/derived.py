@@ -13,7 +13,7 @@ derived here from the URDF (the node does it for every parameter given as 0,
   upright, soles at their mean height).
 * :func:`half_separation`: half the lateral distance between the two sole frames at the
   reference posture.
-* :func:`scaled_heights`: ``HopParams`` ``z1, z2, zT`` of the shipped robot scaled by the
+* :func:`scaled_heights`: the node's shipped ``z1, z2, zT`` (``SHIPPED_HOP_PARAMS``) scaled by the
   ratio of the standing COM heights (``com_height / 0.26``); exactly the shipped numbers at
   0.26 m.
 """
@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from bcr_hop_planner.exceptions import ModelError
-from bcr_hop_planner.planning.config import HopParams
+from bcr_hop_planner.planning.config import shipped_hop_params
 
 #: Standing COM height of the shipped robot (``start.com_height``), the reference of
 #: :func:`scaled_heights` [m].
@@ -50,7 +50,7 @@ def scaled_heights(com_height: float) -> dict[str, float]:
         raise ModelError(f'com_height must be > 0 m to scale the hop heights, got '
                          f'{com_height=}')
     ratio = com_height / SHIPPED_COM_HEIGHT
-    shipped = HopParams()
+    shipped = shipped_hop_params()
     return {name: getattr(shipped, name) * ratio for name in ('z1', 'z2', 'zT')}
 
 
