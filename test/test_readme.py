@@ -23,9 +23,8 @@ PAGES = [README, *DOCS]
 NEEDS_NODE = '<!-- needs: planner_node -->'
 # A page linked before it exists (the real-time machinery): drop it from here once it does.
 PENDING_PAGES = {ROOT / 'docs' / 'realtime.md'}
-# Pages that exist but that the README does not link yet (README.md is the integrator's: link
-# them there, then empty this set).
-PENDING_README_LINKS = {'robots.md'}
+# Pages that exist but that the README does not link yet (link them there, then empty this set).
+PENDING_README_LINKS: set[str] = set()
 PENDING_COMMANDS: set[str] = set()
 INTERNAL_WORDS = re.compile(r'issue \d|\bmine\b|criteria of|\bsessions?\b|helper engineer',
                             re.IGNORECASE)

@@ -193,7 +193,7 @@ def long_run_row(report: dict[str, Any], command: str) -> str:
             f'(median) to {100 * saturated[-1]:.0f} % of the steps of a hop; measured flight '
             f'{100 * min(flights):+.0f} to {100 * max(flights):+.0f} % of the plan '
             f'| landing <= 5 mm, tilt <= 10 deg, 0 bounces, flight within 3 %, actuators at '
-            f'their limit <= 2 % (issue 13) | {command} |')
+            f'their limit <= 2 % (the goals) | {command} |')
 
 
 def table(regenerate_sim: bool = False) -> str:
