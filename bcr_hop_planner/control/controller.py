@@ -51,7 +51,7 @@ from bcr_hop_planner.control.interface import ControllerSettings, Rejection, Tic
 from bcr_hop_planner.control.lookahead_chain import (compute_lookahead, LookaheadBuffer,
                                                      LookaheadRequest)
 from bcr_hop_planner.control.sequencer import HopSequencer
-from bcr_hop_planner.control.touchdown import TouchdownSwitch
+from bcr_hop_planner.control.touchdown import FlightCorrection, TouchdownSwitch
 from bcr_hop_planner.control.tracking import Tracker, zmp_margin
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.planning.config import (ComState, FootGeometry, FootPose, HopGoal,
@@ -115,6 +115,7 @@ class HopController:
         self._tracker = tracker
         self._ahead = LookaheadBuffer()
         self._touchdown = TouchdownSwitch(monitor, serials)
+        self._flight = FlightCorrection(serials)
         self._last_t = -math.inf
 
     # ------------------------------------------------------------------ inputs
@@ -359,8 +360,11 @@ class HopController:
                 errors.append(estimate_error)
             if self._touchdown.monitor.samples:  # sole forces measured: contacts may switch
                 goal = hops.plan.goal if hops.plan is not None else None
-                contact_event, reason = self._touchdown.update(t, hops,
-                                                               intake.fresh_estimate(t))
+                if self._touchdown.monitor.fresh(t):
+                    contact_event = self._flight.update(t, hops, intake.fresh_estimate(t),
+                                                        intake.estimate_t)
+                event, reason = self._touchdown.update(t, hops, intake.fresh_estimate(t))
+                contact_event = '; '.join(e for e in (contact_event, event) if e)
                 if reason:
                     rejections.append(intake.reject(t, reason, contact_event, goal))
             if hops.hop_ends(t):

@@ -20,19 +20,37 @@ flight follows the robot's contacts instead of the plan's clock
 
 Without sensors, or with stale forces, nothing changes: the plan's timing rules, as before.
 Each event is a short text the controller reports (``TickOutput.contact_event``).
+
+With fresh sole forces and a fresh COM estimate, :class:`FlightCorrection` puts the flight's
+COM reference on the measured parabola (:class:`~bcr_hop_planner.planning.landing.MeasuredFlight`):
+
+- **In flight.** The first fresh estimate stamped at least ``settle_s`` after ``T1`` (so that
+  the robot is off the ground and ballistic) gives the COM offset from the plan, position and
+  velocity; it is blended into the flight reference over ``blend_s`` (shorter if ``T2`` is
+  near), so the soles reach the ground at ``T2`` where the plan puts them.
+- **Touchdown.** The soles' descent joins the body's before ``T2`` (``approach``), so they
+  meet the ground at a speed and the touchdown instant no longer hinges on a fraction of a
+  millimetre of sole height; the :class:`TouchdownSwitch` then lands on the measured touchdown.
+
+The controller runs it only with fresh sole forces: on timing alone, the landing at ``T2`` would
+start from the predicted parabola while the body has already hit the ground, and the reference
+then lifts the soles off again (2 bounces on every demo hop in MuJoCo).
 """
 
 from __future__ import annotations
 
 from itertools import count
+import math
 from typing import Any, Optional
+
+import numpy as np
 
 from bcr_hop_planner.control.contact import ContactMonitor
 from bcr_hop_planner.control.interface import TIME_EPSILON_S
-from bcr_hop_planner.exceptions import BcrError
+from bcr_hop_planner.exceptions import BcrError, ConfigError
 from bcr_hop_planner.planning.config import ComState, StartState
 from bcr_hop_planner.planning.landing import (
-    ballistic_velocity, flight_sample, LandingReplan, replan_landing)
+    ballistic_velocity, flight_sample, LandingReplan, MeasuredFlight, replan_landing)
 from bcr_hop_planner.planning.sample import PlanSample
 
 
@@ -170,3 +188,70 @@ class TouchdownSwitch:
         return (f'no lift-off measured {self.monitor.settings.liftoff_grace_s:.3f} s after '
                 f'T1={original.params.T1:.3f} s: the hop is aborted, standing on the take-off '
                 f'feet'), 'liftoff_failed'
+
+
+class FlightCorrection:
+    """The flight reference on the measured COM parabola (see the module docstring).
+
+    Args:
+        serials: The controller's serial counter (a corrected hop gets a new serial).
+        settle_s: An estimate counts when stamped at least this long after ``T1`` [s], > 0.
+        blend_s: Duration of the blend of the offset into the reference [s], > 0.
+        max_offset_m: A measured COM farther than this from the plan is not used [m], > 0.
+        approach: ``MeasuredFlight.approach``: how much of the body's descent the soles share
+            at the end of the flight [-], in [0, 1].
+    """
+
+    def __init__(self, serials: count, settle_s: float = 0.01, blend_s: float = 0.02,
+                 max_offset_m: float = 0.02, approach: float = 1.0) -> None:
+        for name, value in (('settle_s', settle_s), ('blend_s', blend_s),
+                            ('max_offset_m', max_offset_m)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise ConfigError(f'FlightCorrection {name} must be a finite number > 0, got '
+                                  f'{value!r}')
+        if not (isinstance(approach, (int, float)) and 0.0 <= approach <= 1.0):
+            raise ConfigError(f'FlightCorrection approach must be in [0, 1], got {approach!r}')
+        self.settle_s = float(settle_s)
+        self.blend_s = float(blend_s)
+        self.max_offset_m = float(max_offset_m)
+        self.approach = float(approach)
+        self._serials = serials
+        self.corrections = 0  # flights put on the measured parabola
+
+    def update(self, t: float, hops: Any, estimate: Optional[ComState],
+               estimate_t: float) -> str:
+        """Correct the hop in flight at tick ``t`` [s]; return the event text ('' if none).
+
+        Args:
+            t: Tick time [s].
+            hops: The controller's ``HopSequencer`` (its ``plan`` may be replaced).
+            estimate: The fresh COM estimate of the tick, or None.
+            estimate_t: Stamp of that estimate [s].
+        """
+        plan = hops.plan
+        if plan is None or isinstance(plan, (LandingReplan, LateFlight, MeasuredFlight)):
+            return ''
+        p = plan.params
+        s = t - hops.plan_t0
+        if estimate is None or not s < p.T2:
+            return ''
+        s_measured = estimate_t - hops.plan_t0
+        room = p.T2 - s - TIME_EPSILON_S
+        if not (p.T1 + self.settle_s <= s_measured <= s + TIME_EPSILON_S) or room <= 0.0:
+            return ''
+        reference = plan.sample(s_measured)
+        dp = np.asarray(estimate.position_in_world) - reference.com_position_in_world
+        dv = np.asarray(estimate.velocity_in_world) - reference.com_velocity_in_world
+        error = float(np.linalg.norm(dp))
+        if not error <= self.max_offset_m:
+            return ''
+        corrected = MeasuredFlight(plan, s_measured, dp, dv, s, min(self.blend_s, room),
+                                   self.approach)
+        self._adopt(hops, corrected)
+        self.corrections += 1
+        return (f'flight measured at t={s_measured:.4f} s: COM {1e3 * dp[2]:+.2f} mm, '
+                f'{dv[2]:+.3f} m/s (z) off the plan; the flight reference follows it')
+
+    def _adopt(self, hops: Any, plan: Any) -> None:
+        hops.plan = plan
+        hops.plan_serial = next(self._serials)

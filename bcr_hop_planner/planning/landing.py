@@ -47,7 +47,9 @@ STEPS = 200  # RK4 steps over the landing support
 #: Landing support durations tried, as multiples of T - T2, until the soles need not limit the
 #: ZMP (a longer support brakes the same velocity with a smaller ZMP excursion).
 SUPPORT_STRETCHES = (1.0, 1.25, 1.5)
-MAX_TOUCHDOWN_POSITION_ERROR_M = 0.05  # a measured COM farther than this from the plan: refused
+MAX_TOUCHDOWN_POSITION_ERROR_M = 0.05
+#: MeasuredFlight: the soles' descent joins the body's between these fractions of the flight.
+APPROACH_START, APPROACH_END = 0.5, 0.8  # a measured COM farther than this from the plan: refused
 
 
 def _shrunk_vertices(polygon: np.ndarray, margin: float) -> np.ndarray:
@@ -355,3 +357,130 @@ def flight_sample(plan: Any, t: float) -> PlanSample:
     yaw = plan.sample(p.T2).trunk_yaw  # the yaw the plan reaches at the planned touchdown
     return PlanSample(t, 'flight', pos, velocity, np.zeros(3), None, left, right,
                       False, False, yaw, 0.0, 1.0, np.zeros((0, 2)))
+
+
+def _smoothstep(x: float) -> tuple[float, float, float]:
+    """Quintic smoothstep on [0, 1] and its first two derivatives in x (0 and 1 outside)."""
+    if x <= 0.0:
+        return 0.0, 0.0, 0.0
+    if x >= 1.0:
+        return 1.0, 0.0, 0.0
+    return (x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x), 30.0 * x * x * (1.0 - x) ** 2,
+            60.0 * x * (1.0 - x) * (1.0 - 2.0 * x))
+
+
+class MeasuredFlight:
+    """A hop whose flight reference follows the measured ballistic COM.
+
+    In flight nothing changes the COM's parabola, so a COM reference off the real one only
+    moves the feet: a robot that left the ground a little faster than planned is higher at
+    ``T2``, and with the plan's legs its soles are still above the ground then (3 mm for a lift-off
+    0.03 m/s fast, a touchdown 18 ms late). Here the COM reference of the flight is the plan's
+    plus the measured offset ``dp + dv (t - t_measured)`` (exact for two parabolas), brought in
+    with a quintic blend over ``blend_s`` from ``t_blend``; the soles keep their planned poses
+    in the world, so the legs lengthen or shorten by the offset and the soles reach the ground
+    at ``T2`` where the plan puts them. Outside ``(T1, T2)`` the samples are the plan's.
+
+    Has the plan interface of the controller (``sample``, ``duration``, ``params``, ``start``,
+    ``goal``, ``feet``, ``end_feet``, ``end_state``, ``end_start_state``).
+
+    Args:
+        original: The plan in flight (a ``HopPlan`` or anything with its interface).
+        t_measured: Hop time of the COM measurement [s], in ``(T1, T2)``.
+        offset_position: Measured minus planned COM position at ``t_measured`` [m] (3,).
+        offset_velocity: Measured minus planned COM velocity at ``t_measured`` [m/s] (3,).
+        t_blend: Hop time from which the offset is blended in [s].
+        blend_s: Duration of the blend [s], > 0.
+        approach: How much of the body's descent the soles share at the end of the flight
+            [-], in [0, 1]: their height moves from the plan's swing (whose soles reach the
+            ground at zero speed, so that a sole 0.5 mm low touches 10 ms early) towards legs
+            of constant length (soles falling with the COM) between ``APPROACH_START`` and
+            ``APPROACH_END`` of the flight. 0: the plan's soles.
+
+    Raises:
+        ConfigError: Non-finite offsets or times, a measurement outside the flight, or a blend
+            that does not end before ``T2``.
+    """
+
+    def __init__(self, original: Any, t_measured: float, offset_position: Any,
+                 offset_velocity: Any, t_blend: float, blend_s: float,
+                 approach: float = 0.0) -> None:
+        p = original.params
+        if not (isinstance(approach, (int, float)) and 0.0 <= approach <= 1.0):
+            raise ConfigError(f'approach must be a number in [0, 1], got {approach!r}')
+        self.approach = float(approach)
+        dp = np.array(offset_position, dtype=float).reshape(-1)
+        dv = np.array(offset_velocity, dtype=float).reshape(-1)
+        times = (float(t_measured), float(t_blend), float(blend_s))
+        if dp.shape != (3,) or dv.shape != (3,) or not (
+                np.all(np.isfinite(dp)) and np.all(np.isfinite(dv))
+                and all(math.isfinite(v) for v in times)):
+            raise ConfigError(f'a measured flight needs finite 3-vector offsets and times, got '
+                              f'{offset_position=}, {offset_velocity=}, {times=}')
+        if not (p.T1 < times[0] < p.T2 and times[2] > 0.0
+                and p.T1 <= times[1] and times[1] + times[2] <= p.T2):
+            raise ConfigError(f'a measured flight needs T1 < t_measured < T2 and a blend within '
+                              f'[T1, T2] (T1={p.T1}, T2={p.T2}), got t_measured={times[0]}, '
+                              f't_blend={times[1]}, blend_s={times[2]}')
+        for array in (dp, dv):
+            array.setflags(write=False)
+        # Instance attributes
+        self.original = original
+        self.params, self.start, self.goal, self.feet = (original.params, original.start,
+                                                         original.goal, original.feet)
+        self.end_feet = original.end_feet
+        self.duration = original.duration
+        self.end_state = original.end_state
+        self.end_start_state = original.end_start_state
+        self.t_measured, self.t_blend, self.blend_s = times
+        self.offset_position = dp
+        self.offset_velocity = dv
+
+    def offset(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The offset added to the plan's COM at hop time t: position, velocity, acceleration."""
+        w, w1, w2 = _smoothstep((t - self.t_blend) / self.blend_s)
+        w1, w2 = w1 / self.blend_s, w2 / self.blend_s ** 2
+        off = self.offset_position + self.offset_velocity * (t - self.t_measured)
+        dv = self.offset_velocity
+        return w * off, w * dv + w1 * off, w2 * off + 2.0 * w1 * dv
+
+    def com_state_at(self, t: float) -> ComState:
+        """The measured flight's COM state at hop time ``t >= T2`` (the parabola continued)."""
+        p = self.params
+        end = self.original.sample(p.T2)  # the flight's end (z is C1 at T2)
+        pos = end.com_position_in_world + self.offset_position + self.offset_velocity * (
+            p.T2 - self.t_measured)
+        vel = end.com_velocity_in_world + self.offset_velocity
+        s = max(float(t) - p.T2, 0.0)
+        g = np.array([0.0, 0.0, p.gravity])
+        return ComState(pos + vel * s - 0.5 * g * s * s, vel - g * s)
+
+    def sample(self, t: float) -> PlanSample:
+        """The plan's sample at ``t`` [s], its flight COM on the measured parabola."""
+        sample = self.original.sample(t)
+        p = self.params
+        if not (p.T1 < sample.t < p.T2):
+            return sample
+        dp, dv, da = self.offset(sample.t)
+        com = sample.com_position_in_world + dp
+        out = replace(sample, com_position_in_world=com,
+                      com_velocity_in_world=sample.com_velocity_in_world + dv,
+                      com_acceleration_in_world=sample.com_acceleration_in_world + da)
+        if self.approach <= 0.0:
+            return out
+        # the soles' descent joins the body's (legs at their landing length) before T2
+        tau = (sample.t - p.T1) / (p.T2 - p.T1)
+        w = self.approach * _smoothstep((tau - APPROACH_START) / (APPROACH_END
+                                                                   - APPROACH_START))[0]
+        if w <= 0.0:
+            return out
+        drop = float(com[2] - self.com_state_at(p.T2).position_in_world[2])
+        transforms = []
+        for transform, end in zip((sample.transform_left_sole_to_world,
+                                   sample.transform_right_sole_to_world), self.end_feet):
+            moved = np.array(transform)
+            locked = float(end.position_in_world[2]) + drop
+            moved[2, 3] = (1.0 - w) * moved[2, 3] + w * locked
+            transforms.append(moved)
+        return replace(out, transform_left_sole_to_world=transforms[0],
+                       transform_right_sole_to_world=transforms[1])
