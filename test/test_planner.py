@@ -9,7 +9,7 @@ from fixtures import moving_start, paper_example, unreachable_scenarios, varied_
 import numpy as np
 import pytest
 
-from bcr_hop_planner.planning import planner as planner_module
+from bcr_hop_planner.planning import hop_setup
 from bcr_hop_planner.planning.config import ComState, FootGeometry, HopGoal, HopParams, StartState
 from bcr_hop_planner.planning.config import standing_start
 from bcr_hop_planner.exceptions import BcrError, ConfigError, InfeasibleGoal
@@ -198,7 +198,7 @@ def test_rkg_with_constant_w_reproduces_the_closed_form_plan(monkeypatch):
     def constant(coeffs, h, n, ground, g):
         return np.full(2 * n + 1, omegas2.pop(0))
 
-    monkeypatch.setattr(planner_module, '_w2_half', constant)
+    monkeypatch.setattr(hop_setup, 'w2_half', constant)
     example = paper_example()
     report = plan_hop(example.start, example.goal,
                       HopParams(landing_correction=False)).report

@@ -46,16 +46,17 @@ from bcr_hop_planner.planning.config import ComState, FootGeometry, FootPose, Ho
 from bcr_hop_planner.planning.config import StartState
 from bcr_hop_planner.planning.blend import blend_com, fit_reference_blend, ReferenceBlend
 from bcr_hop_planner.exceptions import ConfigError, InfeasibleGoal
-from bcr_hop_planner.planning.feet import support_polygon, swing_pose, wrap_angle, blend
-from bcr_hop_planner.planning.horizontal import BcrSystem, bcr_system, polygon_halfplanes
+from bcr_hop_planner.planning.feet import swing_pose, wrap_angle, blend
+from bcr_hop_planner.planning.hop_setup import HopSetup, prepare_hop, SetupCache
+from bcr_hop_planner.planning.horizontal import BcrSystem
 from bcr_hop_planner.planning.horizontal import correct_constrained, relax_constrained
 from bcr_hop_planner.planning.report import PlanReport
-from bcr_hop_planner.planning.rkg import gill_prefix_maps
 from bcr_hop_planner.planning.sample import PlanSample, sample_time, sole_transform
 from bcr_hop_planner.planning.sample import standing_sample  # noqa: F401 (planner API)
 from bcr_hop_planner.planning.targets import correct_free_targets, free_target_maps
+from bcr_hop_planner.planning.targets import out_of_reach
 from bcr_hop_planner.planning.timing import plan_timed
-from bcr_hop_planner.planning.vertical import plan_vertical, poly_on_grid, VerticalProfile
+from bcr_hop_planner.planning.vertical import VerticalProfile
 
 _EMPTY_POLYGON = np.zeros((0, 2))
 
@@ -299,24 +300,6 @@ class HopPlan:
                           right, contact, contact, yaw, w_w0, w_a, polygon)
 
 
-def _omegas(params: HopParams, z0: float, ground0: float) -> tuple[float, float]:
-    """Omega of each support phase for the constant-omega BCR (see the module docstring)."""
-    g = params.gravity
-    return math.sqrt(g / (z0 - ground0)), math.sqrt(g / params.zT)
-
-
-def _w2_half(coeffs: tuple, h: float, n: int, ground: float, g: float) -> np.ndarray:
-    """w^2 = max(0, (z'' + g) / (z - ground)) at the 2n + 1 half-step times of one phase.
-
-    The ground cannot pull: where a (paper-mode) profile asks for z'' + g < 0 the contact
-    force, and with it the horizontal force m w^2 (x - xZ), is zero. (The default profile
-    never gets there.)
-    """
-    w2 = (poly_on_grid(coeffs, h * n, 2 * n, 2) + g) / (poly_on_grid(coeffs, h * n, 2 * n, 0)
-                                                       - ground)
-    return np.maximum(w2, 0.0)
-
-
 def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
              feet: FootGeometry = FootGeometry(), *, force_qp: bool = False,
              explain: bool = True, reference: Optional[ComState] = None) -> HopPlan:
@@ -358,9 +341,11 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
         _check_reach(start, goal, params)
         plan = _plan_checked(start, goal, params, feet, force_qp)
     else:
+        setups = SetupCache(start, feet)  # the given timing's, shared by both ZMP variants
+
         def plan_fn(goal_: HopGoal, params_: HopParams, free_targets: bool) -> HopPlan:
             _check_reach(start, goal_, params_)
-            return _plan_checked(start, goal_, params_, feet, force_qp, free_targets)
+            return _plan_checked(start, goal_, params_, feet, force_qp, free_targets, setups)
         plan = plan_timed(start, goal, params, plan_fn, explain)
     if reference is not None:
         _attach_blend(plan, reference)
@@ -383,11 +368,13 @@ def _attach_blend(plan: HopPlan, reference: ComState) -> None:
 
 
 def _plan_checked(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
-                  force_qp: bool, free_targets: bool = False) -> HopPlan:
+                  force_qp: bool, free_targets: bool = False,
+                  setups: Optional[SetupCache] = None) -> HopPlan:
     """:func:`_plan_hop` with arithmetic failures turned into InfeasibleGoal."""
     try:
         with np.errstate(over='raise', divide='raise', invalid='raise', under='ignore'):
-            return _plan_hop(start, goal, params, feet, force_qp, free_targets)
+            setup = None if setups is None else setups.get(goal, params)
+            return _plan_hop(start, goal, params, feet, force_qp, free_targets, setup)
     except (ArithmeticError, np.linalg.LinAlgError) as exn:
         raise InfeasibleGoal(
             f'numerical failure while planning ({type(exn).__name__}: {exn}); the hop '
@@ -396,49 +383,32 @@ def _plan_checked(start: StartState, goal: HopGoal, params: HopParams, feet: Foo
 
 
 def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
-              force_qp: bool, free_targets: bool = False) -> HopPlan:
-    """The body of :func:`plan_hop` (inputs already checked)."""
-    g = params.gravity
+              force_qp: bool, free_targets: bool = False,
+              setup: Optional[HopSetup] = None) -> HopPlan:
+    """The body of :func:`plan_hop` (inputs already checked), from ``setup`` if given."""
+    s = prepare_hop(start, goal, params, feet) if setup is None else setup
     com = start.com
     x0 = com.position_in_world
     v0 = com.velocity_in_world
-    ground0 = start.ground_height
-    ground1 = goal.ground_height
-    vertical = plan_vertical(float(x0[2]), float(v0[2]), float(com.acceleration_in_world[2]),
-                             params, ground0, ground1)
     n = params.rkg_steps_per_phase
     h1 = params.T1 / n
     h3 = (params.T - params.T2) / n
-    w2_take = _w2_half(vertical.coeffs_takeoff, h1, n, ground0, g)
-    w2_land = _w2_half(vertical.coeffs_landing, h3, n, ground1, g)
-    w0, wT = _omegas(params, float(x0[2]), ground0)
-    system = bcr_system(w0, wT, params.beta, params.T1, params.T2, params.T)
-
-    landing = goal.foot_poses(feet)
-    poly_take = support_polygon(start.left_foot, start.right_foot, feet)
-    poly_land = support_polygon(landing[0], landing[1], feet)
-    zmp1 = 0.5 * (start.left_foot.position_in_world[:2] + start.right_foot.position_in_world[:2])
-    zmp2 = 0.5 * (landing[0].position_in_world[:2] + landing[1].position_in_world[:2])
-    desired = goal.landing_midpoint_in_world + goal.com_end_offset
-    desired_v = goal.com_end_velocity
-    # columns are the x and y axes from here on
-    chi = np.array([x0[:2], v0[:2] / w0, zmp1, zmp2])  # (4, 2)
-    dxi = np.array([zmp1, zmp2, desired, desired_v / wT])  # (4, 2)
-
-    # closed form (eq. 20) as an affine map: xi = K dxi + L chi (shared by x and y)
-    d_mat = np.hstack([np.eye(2), -system.D2])
-    qd = np.asarray(params.q)[:, None] * d_mat.T
-    gain = qd @ np.linalg.inv(d_mat @ qd)
-    k_mat = np.eye(4) - gain @ d_mat
-    l_chi = gain @ (system.D1 @ chi)
-    # ZMP inside the shrunk polygons throughout both support phases, as linear inequalities:
-    # on [0, T1] the ZMP runs from xZ0 (at t = 0) towards the centre xZ1, so "xZ0 inside"; on
-    # [T2, T] it runs from the centre xZ2 to zmp(T) = (1 - E2) xZT + E2 xZ2 (E2 =
-    # exp(-beta wT (T - T2))), so "zmp(T) inside": A ((1 - E2) xZT + E2 xZ2) <= b.
-    a1, b1 = polygon_halfplanes(poly_take, params.zmp_margin)
-    a3, b3 = polygon_halfplanes(poly_land, params.zmp_margin)
-    e2 = math.exp(-params.beta * wT * (params.T - params.T2))
-    halfplanes = ((a1, b1), ((1.0 - e2) * a3, b3 - e2 * (a3 @ zmp2)))
+    vertical, w0, wT, system, landing = s.vertical, s.w0, s.wT, s.system, s.landing
+    poly_take, poly_land, zmp1, zmp2 = s.poly_take, s.poly_land, s.zmp1, s.zmp2
+    desired, desired_v, chi, dxi, k_mat, l_chi = (s.desired, s.desired_v, s.chi, s.dxi,
+                                                  s.k_mat, s.l_chi)
+    (a1, b1), (a3, b3), e2, halfplanes = (s.takeoff_halfplanes, s.landing_halfplanes, s.e2,
+                                          s.halfplanes)
+    e_take, e_land, p_take, p_land, flight = s.e_take, s.e_land, s.p_take, s.p_land, s.flight
+    pe1, pe3, end_base, jac_end, target = (s.p_take[-1, :2], s.p_land[-1, :2], s.end_base,
+                                           s.jac_end, s.target)
+    if params.timing == 'auto' and params.zmp_mode == 'constrained' \
+            and params.landing_correction:  # auto timing: skip a timing proved out of reach
+        rejection = out_of_reach(*free_target_maps(pe1, pe3, flight, x0[:2], v0[:2]),
+                                 poly_take, poly_land, e2, target, params,
+                                 None if free_targets else (zmp1, zmp2))
+        if rejection is not None:
+            raise rejection
 
     def relax(shift: np.ndarray) -> tuple[np.ndarray, bool]:
         """Relaxed xi (4, 2) for the desired values shifted by ``shift`` (2, 2) in xT, vT/wT."""
@@ -456,24 +426,9 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
     xi, used_qp = relax(np.zeros((2, 2)))
     eta = system.M @ np.vstack([chi, xi[2:]])  # (8, 2) uncorrected BCR plan
 
-    # RKG maps (shared by x and y)
-    e_take = np.exp((-params.beta * w0 * 0.5 * h1) * np.arange(2 * n + 1))
-    e_land = np.exp((-params.beta * wT * 0.5 * h3) * np.arange(2 * n + 1))
-    p_take, p_land = gill_prefix_maps(np.array([h1, h3]), np.stack([w2_take, w2_land]),
-                                      np.stack([e_take, e_land]))
-    tf = params.T2 - params.T1
-    flight = np.array([[1.0, tf], [0.0, 1.0]])
-    pe1 = p_take[-1, :2]
-    pe3 = p_land[-1, :2]
-    # end state (pos, vel) x (x, y) is affine in (xZ0, xZT): end = base + J [xZ0; xZT]
-    y1_base = pe1[:, :3] @ np.array([x0[:2], v0[:2], zmp1])
-    end_base = pe3[:, :2] @ (flight @ y1_base) + np.outer(pe3[:, 3], zmp2)
-    jac_end = np.column_stack([pe3[:, :2] @ flight @ pe1[:, 3], pe3[:, 2]])
-
     def end_state(xi_: np.ndarray) -> np.ndarray:
         return end_base + jac_end @ xi_[:2]
 
-    target = np.array([desired, desired_v])
     ends_rkg = end_state(xi)
     xi_exec = xi
     ends = ends_rkg

@@ -14,15 +14,28 @@ least squares as :func:`~bcr_hop_planner.planning.horizontal.correct_constrained
 eight numbers of x and y, with the four points inside their polygons: a strictly convex QP of
 8 variables and up to 32 inequalities, solved exactly by a primal active-set method started
 at the (feasible) reference (:func:`active_set_qp`; OSQP needed up to 0.2 s on it at 1e-10).
+
+Before any QP, :func:`miss_lower_bound` bounds the end-state miss from below over every choice
+of the ZMP parameters inside the bounding boxes of the shrunk polygons (interval arithmetic on
+the same affine map, a few microseconds): a timing whose bound exceeds ``end_tolerance`` or
+``end_velocity_tolerance`` cannot reach the goal, with the given targets or with free ones, so
+the auto timing skips its QPs (:func:`out_of_reach`).
 """
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
 from bcr_hop_planner.exceptions import InfeasibleGoal
+from bcr_hop_planner.planning.config import HopParams
 
 _WEIGHTS = (1.0, 4e-4, 1e-6)  # position, velocity, regulariser (as correct_constrained)
+# How far outside the shrunk polygons the bound still lets a ZMP parameter be [m]: more than
+# the feasibility error of any solution the planner accepts (1e-12 for the exact correction,
+# 1e-9 after polishing, OSQP's 1e-10).
+BOUND_SLACK = 1e-6
 
 
 def free_target_maps(pe1: np.ndarray, pe3: np.ndarray, flight: np.ndarray,
@@ -145,3 +158,88 @@ def active_set_qp(p_mat: np.ndarray, q_lin: np.ndarray, a_mat: np.ndarray, b: np
         if blocking >= 0:
             working.append(blocking)
     return None
+
+
+def _box(polygon: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) (2,) of a box holding the polygon shrunk by margin, and BOUND_SLACK more.
+
+    The shrunk convex polygon is the set of points at least ``margin`` inside every edge, so
+    it lies ``margin`` inside the bounding box of the polygon (empty shrunk set: the centre).
+    """
+    low = np.min(polygon, axis=0) + margin
+    high = np.max(polygon, axis=0) - margin
+    centre = 0.5 * (low + high)
+    low, high = np.minimum(low, centre), np.maximum(high, centre)
+    return low - BOUND_SLACK, high + BOUND_SLACK
+
+
+def miss_lower_bound(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray,
+                     poly_land: np.ndarray, margin: float, e2: float,
+                     target: np.ndarray, fixed: Optional[tuple[np.ndarray, np.ndarray]] = None,
+                     ) -> tuple[float, float]:
+    """Lower bounds of the end position and velocity misses over all admissible ZMP parameters.
+
+    With ``end = base + jac u`` per axis (:func:`free_target_maps`) and
+    ``zmp(T) = (1 - e2) xZT + e2 xZ2``, the end is affine in ``(xZ0, zmp(T), xZ1, xZ2)``, each
+    of which the planner keeps inside a shrunk polygon: xZ0 and xZ1 the take-off one, zmp(T)
+    and xZ2 the landing one. Over their bounding boxes (:func:`_box`) each end coordinate
+    spans an interval; the distance from the target to it, per axis, bounds the miss.
+
+    Args:
+        base: End state (pos, vel) x (x, y) at u = 0 (2, 2).
+        jac: d(end)/d(xZ0, xZT, xZ1, xZ2), shared by both axes (2, 4).
+        poly_take: Take-off support polygon (k, 2) [m].
+        poly_land: Landing support polygon (k, 2) [m].
+        margin: The ZMP margin [m].
+        e2: ``exp(-beta wT (T - T2))``, < 1.
+        target: Desired end state (pos, vel) x (x, y) (2, 2).
+        fixed: (xZ1, xZ2) when the targets are the given support centres, else None (free).
+
+    Returns:
+        (position miss [m], velocity miss [m/s]): no admissible choice misses less.
+    """
+    coeff = np.column_stack([jac[:, 0], jac[:, 1] / (1.0 - e2), jac[:, 2],
+                             jac[:, 3] - jac[:, 1] * (e2 / (1.0 - e2))])
+    take, land = _box(poly_take, margin), _box(poly_land, margin)
+    if fixed is None:
+        low = np.array([take[0], land[0], take[0], land[0]])
+        high = np.array([take[1], land[1], take[1], land[1]])
+    else:
+        low = np.array([take[0], land[0], fixed[0], fixed[1]])
+        high = np.array([take[1], land[1], fixed[0], fixed[1]])
+    centre = base + coeff @ (0.5 * (low + high))
+    radius = np.abs(coeff) @ (0.5 * (high - low))
+    gap = np.maximum(np.abs(target - centre) - radius, 0.0)  # rows pos, vel; columns x, y
+    return float(np.hypot(*gap[0])), float(np.hypot(*gap[1]))
+
+
+def out_of_reach(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray,
+                 poly_land: np.ndarray, e2: float, target: np.ndarray, params: HopParams,
+                 fixed: Optional[tuple[np.ndarray, np.ndarray]] = None,
+                 ) -> Optional[InfeasibleGoal]:
+    """The rejection of a timing that :func:`miss_lower_bound` proves out of reach, or None.
+
+    Args:
+        base: As :func:`miss_lower_bound`.
+        jac: As :func:`miss_lower_bound`.
+        poly_take: As :func:`miss_lower_bound`.
+        poly_land: As :func:`miss_lower_bound`.
+        e2: As :func:`miss_lower_bound`.
+        target: As :func:`miss_lower_bound`.
+        params: The hop parameters (``zmp_margin``, ``end_tolerance``,
+            ``end_velocity_tolerance``).
+        fixed: As :func:`miss_lower_bound`.
+    """
+    miss, miss_v = miss_lower_bound(base, jac, poly_take, poly_land, params.zmp_margin, e2,
+                                    target, fixed)
+    if miss <= params.end_tolerance and miss_v <= params.end_velocity_tolerance:
+        return None
+    return InfeasibleGoal(
+        f'goal out of reach: with the ZMP {params.zmp_margin} m inside the feet the COM ends at '
+        f'least {miss:.4f} m from the goal (end_tolerance={params.end_tolerance} m) with a '
+        f'velocity error of at least {miss_v:.3f} m/s (end_velocity_tolerance='
+        f'{params.end_velocity_tolerance} m/s) with T1={params.T1:.4f} s, T2={params.T2:.4f} s, '
+        f'T={params.T:.4f} s; hop less far',
+        condition='end_tolerance' if miss > params.end_tolerance else 'end_velocity_tolerance',
+        amount=miss - params.end_tolerance if miss > params.end_tolerance
+        else miss_v - params.end_velocity_tolerance)
