@@ -6,17 +6,15 @@ their half-planes, the closed-form relaxation as an affine map, and the RKG maps
 executed end state. None of it depends on how the ZMP parameters are then chosen, so with
 auto timing the plan with the given ZMP targets and the plan with free ZMP targets
 (:mod:`bcr_hop_planner.planning.targets`) of one timing share one :class:`HopSetup`
-(:class:`SetupCache`), and the reach bound
-(:func:`~bcr_hop_planner.planning.targets.miss_lower_bound`) reads its end-state maps before
-any QP is solved.
+(:class:`SetupCache`), and the reach test
+(:func:`~bcr_hop_planner.planning.targets.reach_gap`) reads its end-state maps before any QP
+is solved.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Optional
-
 import numpy as np
 
 from bcr_hop_planner.planning.config import FootGeometry, FootPose, HopGoal, HopParams
@@ -182,25 +180,28 @@ def prepare_hop(start: StartState, goal: HopGoal, params: HopParams,
 
 
 class SetupCache:
-    """The last :class:`HopSetup` of one start and foot geometry, keyed by goal and params.
+    """The setups of the last few (goal, params) of one start and foot geometry.
 
     :func:`~bcr_hop_planner.planning.planner.plan_hop` keeps one per call: its auto timing
-    plans the given timing first with the given ZMP targets, then (the same goal, the same
-    ``params`` object) with free targets. A hit needs the very same objects (``is``), so
-    that a setup is only reused for exactly its inputs.
+    plans the given timing first with the given ZMP targets, then with free targets, and tests
+    a timing (:func:`~bcr_hop_planner.planning.targets.reach_gap`) before it plans it. A hit
+    needs the very same goal and params objects (``is``), so that a setup is only reused for
+    exactly its inputs.
     """
+
+    SIZE = 16  # more than the plans and tests of one auto-timing search
 
     def __init__(self, start: StartState, feet: FootGeometry) -> None:
         """Cache the setups of hops from ``start`` with ``feet``."""
         self._start = start
         self._feet = feet
-        self._key: Optional[tuple[HopGoal, HopParams]] = None
-        self._setup: Optional[HopSetup] = None
+        self._entries: list[tuple[HopGoal, HopParams, HopSetup]] = []
 
     def get(self, goal: HopGoal, params: HopParams) -> HopSetup:
-        """Return the setup of ``goal`` with ``params``, computed unless it was the last one."""
-        if self._key is None or self._key[0] is not goal or self._key[1] is not params:
-            self._key, self._setup = None, None
-            self._setup = prepare_hop(self._start, goal, params, self._feet)
-            self._key = (goal, params)
-        return self._setup
+        """Return the setup of ``goal`` with ``params``, computed unless it is cached."""
+        for goal_, params_, setup in self._entries:
+            if goal_ is goal and params_ is params:
+                return setup
+        setup = prepare_hop(self._start, goal, params, self._feet)
+        self._entries = self._entries[1 - self.SIZE:] + [(goal, params, setup)]
+        return setup

@@ -341,11 +341,13 @@ def plan_hop(start: StartState, goal: HopGoal, params: HopParams = HopParams(),
         _check_reach(start, goal, params)
         plan = _plan_checked(start, goal, params, feet, force_qp)
     else:
-        setups = SetupCache(start, feet)  # the given timing's, shared by both ZMP variants
+        setups = SetupCache(start, feet)  # a timing's setup, shared by its plans and test
 
-        def plan_fn(goal_: HopGoal, params_: HopParams, free_targets: bool) -> HopPlan:
+        def plan_fn(goal_: HopGoal, params_: HopParams, free_targets: bool,
+                    test: bool = False) -> Optional[HopPlan]:
             _check_reach(start, goal_, params_)
-            return _plan_checked(start, goal_, params_, feet, force_qp, free_targets, setups)
+            return _plan_checked(start, goal_, params_, feet, force_qp, free_targets, setups,
+                                 test)
         plan = plan_timed(start, goal, params, plan_fn, explain)
     if reference is not None:
         _attach_blend(plan, reference)
@@ -369,17 +371,34 @@ def _attach_blend(plan: HopPlan, reference: ComState) -> None:
 
 def _plan_checked(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
                   force_qp: bool, free_targets: bool = False,
-                  setups: Optional[SetupCache] = None) -> HopPlan:
-    """:func:`_plan_hop` with arithmetic failures turned into InfeasibleGoal."""
+                  setups: Optional[SetupCache] = None, test: bool = False) -> Optional[HopPlan]:
+    """:func:`_plan_hop` with arithmetic failures turned into InfeasibleGoal.
+
+    ``test``: only the reach test of free targets (:func:`_prove_reach`); returns None.
+    """
     try:
         with np.errstate(over='raise', divide='raise', invalid='raise', under='ignore'):
             setup = None if setups is None else setups.get(goal, params)
+            if test:
+                _prove_reach(setup or prepare_hop(start, goal, params, feet), start, params, True)
+                return None
             return _plan_hop(start, goal, params, feet, force_qp, free_targets, setup)
     except (ArithmeticError, np.linalg.LinAlgError) as exn:
         raise InfeasibleGoal(
             f'numerical failure while planning ({type(exn).__name__}: {exn}); the hop '
             f'parameters are probably extreme (T1={params.T1}, T2={params.T2}, T={params.T}, '
             f'beta={params.beta})', condition='numerics', amount=float('nan')) from exn
+
+
+def _prove_reach(s: HopSetup, start: StartState, params: HopParams, free_targets: bool) -> None:
+    """Raise the rejection of a timing that :func:`targets.out_of_reach` proves out of reach."""
+    rejection = out_of_reach(
+        *free_target_maps(s.p_take[-1, :2], s.p_land[-1, :2], s.flight,
+                          start.com.position_in_world[:2], start.com.velocity_in_world[:2]),
+        s.poly_take, s.poly_land, s.e2, s.target, params,
+        None if free_targets else (s.zmp1, s.zmp2))
+    if rejection is not None:
+        raise rejection
 
 
 def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
@@ -402,13 +421,12 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
     e_take, e_land, p_take, p_land, flight = s.e_take, s.e_land, s.p_take, s.p_land, s.flight
     pe1, pe3, end_base, jac_end, target = (s.p_take[-1, :2], s.p_land[-1, :2], s.end_base,
                                            s.jac_end, s.target)
-    if params.timing == 'auto' and params.zmp_mode == 'constrained' \
-            and params.landing_correction:  # auto timing: skip a timing proved out of reach
-        rejection = out_of_reach(*free_target_maps(pe1, pe3, flight, x0[:2], v0[:2]),
-                                 poly_take, poly_land, e2, target, params,
-                                 None if free_targets else (zmp1, zmp2))
-        if rejection is not None:
-            raise rejection
+    # auto timing: a timing proved out of reach (targets.reach_gap) skips its QPs; with the
+    # given targets only where OSQP would run, so that a near goal's plan does the same work
+    auto = params.timing == 'auto' and params.zmp_mode == 'constrained' \
+        and params.landing_correction
+    if auto and free_targets:
+        _prove_reach(s, start, params, True)
 
     def relax(shift: np.ndarray) -> tuple[np.ndarray, bool]:
         """Relaxed xi (4, 2) for the desired values shifted by ``shift`` (2, 2) in xT, vT/wT."""
@@ -417,6 +435,8 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
         closed = k_mat @ d + l_chi
         if params.zmp_mode == 'closed_form' or free_targets:  # free: the correction's QP
             return closed, False
+        if auto and not _zmp_inside(closed, halfplanes):
+            _prove_reach(s, start, params, False)
         xi_x, xi_y, used = relax_constrained(
             system, chi[:, 0], chi[:, 1], d[:, 0], d[:, 1], params.q, poly_take, poly_land,
             params.zmp_margin, force_qp=force_qp, closed_form=(closed[:, 0], closed[:, 1]),
@@ -448,6 +468,8 @@ def _plan_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeo
         if params.zmp_mode == 'constrained' and not _zmp_inside(xi_exec, halfplanes) \
                 and not free_targets:
             # the exact correction leaves the polygon: position-first QP on the ZMP parameters
+            if auto:
+                _prove_reach(s, start, params, False)
             zmp_params = correct_constrained(jac_end, end_base, target, xi[:2], halfplanes)
             xi_exec = np.vstack([zmp_params, xi_exec[2:]])
             used_qp = True

@@ -15,15 +15,16 @@ eight numbers of x and y, with the four points inside their polygons: a strictly
 8 variables and up to 32 inequalities, solved exactly by a primal active-set method started
 at the (feasible) reference (:func:`active_set_qp`; OSQP needed up to 0.2 s on it at 1e-10).
 
-Before any QP, :func:`miss_lower_bound` bounds the end-state miss from below over every choice
-of the ZMP parameters inside the bounding boxes of the shrunk polygons (interval arithmetic on
-the same affine map, a few microseconds): a timing whose bound exceeds ``end_tolerance`` or
-``end_velocity_tolerance`` cannot reach the goal, with the given targets or with free ones, so
-the auto timing skips its QPs (:func:`out_of_reach`).
+Before any QP, :func:`reach_gap` tests whether any choice of the ZMP parameters inside the
+bounding boxes of the shrunk polygons brings the end within ``end_tolerance`` and
+``end_velocity_tolerance`` of the goal (a separating-axis test on the same affine map, tens of
+microseconds): a timing it proves out of reach cannot reach the goal, with the given targets
+or with free ones, so the auto timing skips its QPs (:func:`out_of_reach`).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 import numpy as np
@@ -173,17 +174,21 @@ def _box(polygon: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
     return low - BOUND_SLACK, high + BOUND_SLACK
 
 
-def miss_lower_bound(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray,
-                     poly_land: np.ndarray, margin: float, e2: float,
-                     target: np.ndarray, fixed: Optional[tuple[np.ndarray, np.ndarray]] = None,
-                     ) -> tuple[float, float]:
-    """Lower bounds of the end position and velocity misses over all admissible ZMP parameters.
+def reach_gap(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray, poly_land: np.ndarray,
+              margin: float, e2: float, target: np.ndarray, tolerances: tuple[float, float],
+              fixed: Optional[tuple[np.ndarray, np.ndarray]] = None,
+              ) -> tuple[float, float, str]:
+    """How far every admissible choice of the ZMP parameters stays from the goal's tolerances.
 
     With ``end = base + jac u`` per axis (:func:`free_target_maps`) and
-    ``zmp(T) = (1 - e2) xZT + e2 xZ2``, the end is affine in ``(xZ0, zmp(T), xZ1, xZ2)``, each
-    of which the planner keeps inside a shrunk polygon: xZ0 and xZ1 the take-off one, zmp(T)
-    and xZ2 the landing one. Over their bounding boxes (:func:`_box`) each end coordinate
-    spans an interval; the distance from the target to it, per axis, bounds the miss.
+    ``zmp(T) = (1 - e2) xZT + e2 xZ2``, the end (position, velocity) of one axis is affine in
+    ``v = (xZ0, zmp(T), xZ1, xZ2)`` of that axis, each of which the planner keeps inside a
+    shrunk polygon: xZ0 and xZ1 the take-off one, zmp(T) and xZ2 the landing one. Relaxed to
+    the polygons' bounding boxes (:func:`_box`), the ends of one axis fill a zonotope in the
+    (position, velocity) plane; a plan can land within tolerance only if it meets the box
+    ``target +- (end_tolerance, end_velocity_tolerance)``. Two convex polygons are disjoint
+    exactly when their projections on one of their edge normals are (the separating axis
+    theorem): the two coordinate axes and the normals of the four generators.
 
     Args:
         base: End state (pos, vel) x (x, y) at u = 0 (2, 2).
@@ -193,10 +198,14 @@ def miss_lower_bound(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray,
         margin: The ZMP margin [m].
         e2: ``exp(-beta wT (T - T2))``, < 1.
         target: Desired end state (pos, vel) x (x, y) (2, 2).
+        tolerances: (end_tolerance [m], end_velocity_tolerance [m/s]).
         fixed: (xZ1, xZ2) when the targets are the given support centres, else None (free).
 
     Returns:
-        (position miss [m], velocity miss [m/s]): no admissible choice misses less.
+        (gap, extra, condition): the largest separation (> 0: no admissible choice lands
+        within the tolerances), the tolerance increase it would take along the separating
+        direction (in the unit of ``condition``), and ``'end_tolerance'`` or
+        ``'end_velocity_tolerance'``.
     """
     coeff = np.column_stack([jac[:, 0], jac[:, 1] / (1.0 - e2), jac[:, 2],
                              jac[:, 3] - jac[:, 1] * (e2 / (1.0 - e2))])
@@ -207,39 +216,52 @@ def miss_lower_bound(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray,
     else:
         low = np.array([take[0], land[0], fixed[0], fixed[1]])
         high = np.array([take[1], land[1], fixed[0], fixed[1]])
-    centre = base + coeff @ (0.5 * (low + high))
-    radius = np.abs(coeff) @ (0.5 * (high - low))
-    gap = np.maximum(np.abs(target - centre) - radius, 0.0)  # rows pos, vel; columns x, y
-    return float(np.hypot(*gap[0])), float(np.hypot(*gap[1]))
+    offset = base + coeff @ (0.5 * (low + high)) - target  # zonotope centre - box centre (2, 2)
+    half = 0.5 * (high - low)  # (4, 2)
+    tol = np.array(tolerances)
+    # directions: the coordinate axes, then the normals of the generators (shared by x and y)
+    normals = np.vstack([np.eye(2), np.column_stack([-coeff[1], coeff[0]])])  # (6, 2)
+    gap, extra, condition = -math.inf, 0.0, 'end_tolerance'
+    for k in range(2):
+        spread = np.abs(normals @ coeff) @ half[:, k] + np.abs(normals) @ tol
+        gaps = np.abs(normals @ offset[:, k]) - spread
+        j = int(np.argmax(gaps))
+        if gaps[j] > gap:
+            n_abs = np.abs(normals[j])
+            position = n_abs[0] >= n_abs[1] * tol[0] / tol[1]
+            gap = float(gaps[j])
+            extra = gap / n_abs[0] if position else gap / n_abs[1]
+            condition = 'end_tolerance' if position else 'end_velocity_tolerance'
+    return gap, extra, condition
 
 
 def out_of_reach(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray,
                  poly_land: np.ndarray, e2: float, target: np.ndarray, params: HopParams,
                  fixed: Optional[tuple[np.ndarray, np.ndarray]] = None,
                  ) -> Optional[InfeasibleGoal]:
-    """The rejection of a timing that :func:`miss_lower_bound` proves out of reach, or None.
+    """The rejection of a timing that :func:`reach_gap` proves out of reach, or None.
 
     Args:
-        base: As :func:`miss_lower_bound`.
-        jac: As :func:`miss_lower_bound`.
-        poly_take: As :func:`miss_lower_bound`.
-        poly_land: As :func:`miss_lower_bound`.
-        e2: As :func:`miss_lower_bound`.
-        target: As :func:`miss_lower_bound`.
+        base: As :func:`reach_gap`.
+        jac: As :func:`reach_gap`.
+        poly_take: As :func:`reach_gap`.
+        poly_land: As :func:`reach_gap`.
+        e2: As :func:`reach_gap`.
+        target: As :func:`reach_gap`.
         params: The hop parameters (``zmp_margin``, ``end_tolerance``,
             ``end_velocity_tolerance``).
-        fixed: As :func:`miss_lower_bound`.
+        fixed: As :func:`reach_gap`.
     """
-    miss, miss_v = miss_lower_bound(base, jac, poly_take, poly_land, params.zmp_margin, e2,
-                                    target, fixed)
-    if miss <= params.end_tolerance and miss_v <= params.end_velocity_tolerance:
+    gap, extra, condition = reach_gap(
+        base, jac, poly_take, poly_land, params.zmp_margin, e2, target,
+        (params.end_tolerance, params.end_velocity_tolerance), fixed)
+    if gap <= 0.0:
         return None
     return InfeasibleGoal(
-        f'goal out of reach: with the ZMP {params.zmp_margin} m inside the feet the COM ends at '
-        f'least {miss:.4f} m from the goal (end_tolerance={params.end_tolerance} m) with a '
-        f'velocity error of at least {miss_v:.3f} m/s (end_velocity_tolerance='
-        f'{params.end_velocity_tolerance} m/s) with T1={params.T1:.4f} s, T2={params.T2:.4f} s, '
-        f'T={params.T:.4f} s; hop less far',
-        condition='end_tolerance' if miss > params.end_tolerance else 'end_velocity_tolerance',
-        amount=miss - params.end_tolerance if miss > params.end_tolerance
-        else miss_v - params.end_velocity_tolerance)
+        f'goal out of reach: with the ZMP {params.zmp_margin} m inside the feet no COM ends '
+        f'within end_tolerance={params.end_tolerance} m and end_velocity_tolerance='
+        f'{params.end_velocity_tolerance} m/s of the goal with T1={params.T1:.4f} s, '
+        f'T2={params.T2:.4f} s, T={params.T:.4f} s (it would take '
+        + (f'{extra:.4f} m more end_tolerance' if condition == 'end_tolerance' else
+           f'{extra:.3f} m/s more end_velocity_tolerance') + '); hop less far',
+        condition=condition, amount=extra)

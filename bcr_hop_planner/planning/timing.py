@@ -46,8 +46,9 @@ REACH_CONDITIONS = RETRY_CONDITIONS | {'max_hop_distance', 'squat_depth', 'leg_e
                                        'com_offset'}
 _HEIGHT_POINTS = 200
 
-# plan_fn(goal, params, free_targets) -> HopPlan, raising InfeasibleGoal
-PlanFn = Callable[[HopGoal, HopParams, bool], object]
+# plan_fn(goal, params, free_targets, test=False) -> HopPlan (None with test), raising
+# InfeasibleGoal
+PlanFn = Callable[..., object]
 
 
 def max_flight_time(params: HopParams) -> float:
@@ -65,7 +66,12 @@ def max_flight_time(params: HopParams) -> float:
 
 
 def timing_at(params: HopParams, lam: float) -> HopParams:
-    """The parameters of the family at ``lam`` in [0, 1] (see the module docstring)."""
+    """The parameters of the family at ``lam`` in [0, 1] (see the module docstring).
+
+    ``lam = 0`` returns ``params`` itself (its plans then share the given timing's setup).
+    """
+    if lam == 0.0:
+        return params
     t1, tf, h3 = params.T1, params.T2 - params.T1, params.T - params.T2
     t1 += lam * max(0.0, params.max_takeoff_duration - t1)
     tf += lam * max(0.0, max_flight_time(params) - tf)
@@ -103,9 +109,8 @@ def check_bounds(plan, params: HopParams) -> None:
             condition='com_offset', amount=offset - params.max_com_offset)
 
 
-def _candidate(plan_fn: PlanFn, goal: HopGoal, params: HopParams, lam: float):
-    """The checked plan of the family at lam, or the InfeasibleGoal that rejects it."""
-    candidate = timing_at(params, lam)
+def _candidate(plan_fn: PlanFn, goal: HopGoal, candidate: HopParams, params: HopParams):
+    """The checked plan of the family member ``candidate``, or the InfeasibleGoal rejecting it."""
     try:
         plan = plan_fn(goal, candidate, True)
         check_bounds(plan, params)
@@ -114,13 +119,24 @@ def _candidate(plan_fn: PlanFn, goal: HopGoal, params: HopParams, lam: float):
     return plan
 
 
+def proved_out_of_reach(plan_fn: PlanFn, goal: HopGoal, candidate: HopParams) -> bool:
+    """Whether the reach test of ``candidate`` (no QP) proves that no plan of it lands."""
+    try:
+        plan_fn(goal, candidate, True, test=True)
+    except InfeasibleGoal:
+        return True
+    return False
+
+
 def plan_auto(goal: HopGoal, params: HopParams, plan_fn: PlanFn, first: InfeasibleGoal):
     """The fastest plan of the timing family that reaches ``goal`` (module docstring).
 
     Args:
         goal: The hop goal.
         params: The given parameters (``timing='auto'``).
-        plan_fn: ``plan_fn(goal, params, free_targets)`` plans one candidate.
+        plan_fn: ``plan_fn(goal, params, free_targets, test=False)`` plans one candidate
+            (``test``: only its reach test, which raises when it proves the candidate out of
+            reach).
         first: Why the given timing failed.
 
     Returns:
@@ -132,23 +148,29 @@ def plan_auto(goal: HopGoal, params: HopParams, plan_fn: PlanFn, first: Infeasib
     """
     if first.condition not in RETRY_CONDITIONS:
         raise first
-    best = _candidate(plan_fn, goal, params, 0.0)
+    best = _candidate(plan_fn, goal, params, params)  # lam = 0: the given timing's setup
     if not isinstance(best, InfeasibleGoal):
         return best
-    low, high = 0.0, 1.0
-    best = None
-    for _ in range(BISECTION_STEPS):
-        mid = 0.5 * (low + high)
-        plan = _candidate(plan_fn, goal, params, mid)
-        if isinstance(plan, InfeasibleGoal):
+    steps = 2 ** BISECTION_STEPS
+    family = {0: params}
+
+    def member(k: int) -> HopParams:  # one object per k, so that its setup is reused
+        if k not in family:
+            family[k] = timing_at(params, k / steps)
+        return family[k]
+
+    low, high = 0, steps  # low: out of reach; high: not proved out of reach (or untested)
+    while high - low > 1:
+        mid = (low + high) // 2
+        if proved_out_of_reach(plan_fn, goal, member(mid)):
             low = mid
         else:
-            best, high = plan, mid
-    if best is None:
-        best = _candidate(plan_fn, goal, params, 1.0)
-        if isinstance(best, InfeasibleGoal):
-            raise best
-    return best
+            high = mid
+    for k in range(high, steps + 1):  # plan from there up (the test is only necessary)
+        best = _candidate(plan_fn, goal, member(k), params)
+        if not isinstance(best, InfeasibleGoal):
+            return best
+    raise best
 
 
 def takeoff_midpoint(start: StartState) -> np.ndarray:
@@ -235,4 +257,7 @@ def plan_timed(start: StartState, goal: HopGoal, params: HopParams, plan_fn: Pla
 
 def reachable(plan_fn: PlanFn, goal: HopGoal, params: HopParams) -> bool:
     """Whether the longest timing of the family (``lam = 1``) reaches ``goal``."""
-    return not isinstance(_candidate(plan_fn, goal, params, 1.0), InfeasibleGoal)
+    longest = timing_at(params, 1.0)
+    if proved_out_of_reach(plan_fn, goal, longest):
+        return False
+    return not isinstance(_candidate(plan_fn, goal, longest, params), InfeasibleGoal)
