@@ -18,7 +18,7 @@ from unittest import mock
 import numpy as np
 
 from bcr_hop_planner.planning.config import (
-    ComState, HopGoal, HopParams, StartState, standing_start,
+    ComState, HopGoal, HopParams, shipped_hop_params, StartState, standing_start,
 )
 from bcr_hop_planner.exceptions import InfeasibleGoal
 from bcr_hop_planner.planning import vertical
@@ -107,6 +107,7 @@ def main() -> None:
     qp_goal = HopGoal(np.array([0.075, 0.04]))  # the exact correction leaves the feet
     far_goal = HopGoal(np.array([0.15, 0.0]))  # auto timing: free ZMP targets, given timing
     farther_goal = HopGoal(np.array([0.25, 0.0]))  # auto timing: a longer timing (bisection)
+    shipped = shipped_hop_params()  # the node's own defaults (max_hop_distance 0.06 m)
     backward = StartState(ComState(base.com.position_in_world, np.array([-0.2, 0.0, 0.0])),
                           base.left_foot, base.right_foot)
     variants = [
@@ -126,6 +127,10 @@ def main() -> None:
         ('far goal 25 cm (auto, longer T)', lambda: plan_hop(start, farther_goal)),
         ('0.2 m/s backward, 5 cm ahead (auto)',
          lambda: plan_hop(backward, HopGoal(np.array([0.05, 0.0])))),
+        ('0.2 m/s backward, 10 cm ahead (auto)',
+         lambda: plan_hop(backward, HopGoal(np.array([0.10, 0.0])))),
+        ('node default (SHIPPED_HOP_PARAMS)', lambda: plan_hop(start, goal, shipped)),
+        ('node default, moving start', lambda: plan_hop(moving, goal, shipped)),
     ]
     print(f'plan_hop, {args.n} plans per variant (variants interleaved, so that machine load '
           f'hits all alike), times in ms')

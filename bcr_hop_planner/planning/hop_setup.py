@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Optional
+
 import numpy as np
 
 from bcr_hop_planner.planning.config import FootGeometry, FootPose, HopGoal, HopParams
@@ -108,9 +110,32 @@ def w2_half(coeffs: tuple, h: float, n: int, ground: float, g: float) -> np.ndar
     return np.maximum(w2, 0.0)
 
 
-def prepare_hop(start: StartState, goal: HopGoal, params: HopParams,
-                feet: FootGeometry) -> HopSetup:
+def hop_support(start: StartState, goal: HopGoal, feet: FootGeometry, margin: float) -> tuple:
+    """The supports of a hop, the same for every timing.
+
+    Returns:
+        (landing soles, take-off polygon, landing polygon, xZ1, xZ2, (A1, b1), (A3, b3)) with
+        the half-planes of the polygons shrunk by ``margin`` [m].
+    """
+    landing = goal.foot_poses(feet)
+    poly_take = support_polygon(start.left_foot, start.right_foot, feet)
+    poly_land = support_polygon(landing[0], landing[1], feet)
+    zmp1 = 0.5 * (start.left_foot.position_in_world[:2] + start.right_foot.position_in_world[:2])
+    zmp2 = 0.5 * (landing[0].position_in_world[:2] + landing[1].position_in_world[:2])
+    return (landing, poly_take, poly_land, zmp1, zmp2, polygon_halfplanes(poly_take, margin),
+            polygon_halfplanes(poly_land, margin))
+
+
+def prepare_hop(start: StartState, goal: HopGoal, params: HopParams, feet: FootGeometry,
+                support: Optional[tuple] = None) -> HopSetup:
     """Compute the :class:`HopSetup` of one hop (inputs already checked).
+
+    Args:
+        start: Start state.
+        goal: Hop goal.
+        params: Hop parameters.
+        feet: Foot geometry.
+        support: :func:`hop_support` of these inputs, if already known.
 
     Raises:
         InfeasibleGoal: No vertical profile avoids pulling (from ``plan_vertical``).
@@ -131,11 +156,9 @@ def prepare_hop(start: StartState, goal: HopGoal, params: HopParams,
     w0, wT = omegas(params, float(x0[2]), ground0)
     system = bcr_system(w0, wT, params.beta, params.T1, params.T2, params.T)
 
-    landing = goal.foot_poses(feet)
-    poly_take = support_polygon(start.left_foot, start.right_foot, feet)
-    poly_land = support_polygon(landing[0], landing[1], feet)
-    zmp1 = 0.5 * (start.left_foot.position_in_world[:2] + start.right_foot.position_in_world[:2])
-    zmp2 = 0.5 * (landing[0].position_in_world[:2] + landing[1].position_in_world[:2])
+    if support is None:
+        support = hop_support(start, goal, feet, params.zmp_margin)
+    landing, poly_take, poly_land, zmp1, zmp2, (a1, b1), (a3, b3) = support
     desired = goal.landing_midpoint_in_world + goal.com_end_offset
     desired_v = goal.com_end_velocity
     # columns are the x and y axes from here on
@@ -152,8 +175,6 @@ def prepare_hop(start: StartState, goal: HopGoal, params: HopParams,
     # on [0, T1] the ZMP runs from xZ0 (at t = 0) towards the centre xZ1, so "xZ0 inside"; on
     # [T2, T] it runs from the centre xZ2 to zmp(T) = (1 - E2) xZT + E2 xZ2 (E2 =
     # exp(-beta wT (T - T2))), so "zmp(T) inside": A ((1 - E2) xZT + E2 xZ2) <= b.
-    a1, b1 = polygon_halfplanes(poly_take, params.zmp_margin)
-    a3, b3 = polygon_halfplanes(poly_land, params.zmp_margin)
     e2 = math.exp(-params.beta * wT * (params.T - params.T2))
     halfplanes = ((a1, b1), ((1.0 - e2) * a3, b3 - e2 * (a3 @ zmp2)))
 
@@ -196,12 +217,17 @@ class SetupCache:
         self._start = start
         self._feet = feet
         self._entries: list[tuple[HopGoal, HopParams, HopSetup]] = []
+        self._support: Optional[tuple] = None  # (goal, zmp_margin, hop_support(...))
 
     def get(self, goal: HopGoal, params: HopParams) -> HopSetup:
         """Return the setup of ``goal`` with ``params``, computed unless it is cached."""
         for goal_, params_, setup in self._entries:
             if goal_ is goal and params_ is params:
                 return setup
-        setup = prepare_hop(self._start, goal, params, self._feet)
+        support = self._support
+        if support is None or support[0] is not goal or support[1] != params.zmp_margin:
+            support = self._support = (goal, params.zmp_margin, hop_support(
+                self._start, goal, self._feet, params.zmp_margin))
+        setup = prepare_hop(self._start, goal, params, self._feet, support[2])
         self._entries = self._entries[1 - self.SIZE:] + [(goal, params, setup)]
         return setup

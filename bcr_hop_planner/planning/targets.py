@@ -24,7 +24,6 @@ or with free ones, so the auto timing skips its QPs (:func:`out_of_reach`).
 
 from __future__ import annotations
 
-import math
 from typing import Optional
 
 import numpy as np
@@ -167,10 +166,11 @@ def _box(polygon: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
     The shrunk convex polygon is the set of points at least ``margin`` inside every edge, so
     it lies ``margin`` inside the bounding box of the polygon (empty shrunk set: the centre).
     """
-    low = np.min(polygon, axis=0) + margin
-    high = np.max(polygon, axis=0) - margin
-    centre = 0.5 * (low + high)
-    low, high = np.minimum(low, centre), np.maximum(high, centre)
+    low = polygon.min(axis=0) + margin
+    high = polygon.max(axis=0) - margin
+    if np.any(low > high):
+        centre = 0.5 * (low + high)
+        low, high = np.minimum(low, centre), np.maximum(high, centre)
     return low - BOUND_SLACK, high + BOUND_SLACK
 
 
@@ -207,32 +207,35 @@ def reach_gap(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray, poly_lan
         direction (in the unit of ``condition``), and ``'end_tolerance'`` or
         ``'end_velocity_tolerance'``.
     """
-    coeff = np.column_stack([jac[:, 0], jac[:, 1] / (1.0 - e2), jac[:, 2],
-                             jac[:, 3] - jac[:, 1] * (e2 / (1.0 - e2))])
-    take, land = _box(poly_take, margin), _box(poly_land, margin)
+    coeff = jac.copy()  # columns xZ0, zmp(T), xZ1, xZ2
+    coeff[:, 1] = jac[:, 1] / (1.0 - e2)
+    coeff[:, 3] = jac[:, 3] - jac[:, 1] * (e2 / (1.0 - e2))
+    (take_low, take_high), (land_low, land_high) = _box(poly_take, margin), _box(poly_land,
+                                                                                margin)
     if fixed is None:
-        low = np.array([take[0], land[0], take[0], land[0]])
-        high = np.array([take[1], land[1], take[1], land[1]])
+        low = np.array([take_low, land_low, take_low, land_low])  # (4, 2 [x, y])
+        high = np.array([take_high, land_high, take_high, land_high])
     else:
-        low = np.array([take[0], land[0], fixed[0], fixed[1]])
-        high = np.array([take[1], land[1], fixed[0], fixed[1]])
+        low = np.array([take_low, land_low, fixed[0], fixed[1]])
+        high = np.array([take_high, land_high, fixed[0], fixed[1]])
     offset = base + coeff @ (0.5 * (low + high)) - target  # zonotope centre - box centre (2, 2)
-    half = 0.5 * (high - low)  # (4, 2)
     tol = np.array(tolerances)
     # directions: the coordinate axes, then the normals of the generators (shared by x and y)
-    normals = np.vstack([np.eye(2), np.column_stack([-coeff[1], coeff[0]])])  # (6, 2)
-    gap, extra, condition = -math.inf, 0.0, 'end_tolerance'
-    for k in range(2):
-        spread = np.abs(normals @ coeff) @ half[:, k] + np.abs(normals) @ tol
-        gaps = np.abs(normals @ offset[:, k]) - spread
-        j = int(np.argmax(gaps))
-        if gaps[j] > gap:
-            n_abs = np.abs(normals[j])
-            position = n_abs[0] >= n_abs[1] * tol[0] / tol[1]
-            gap = float(gaps[j])
-            extra = gap / n_abs[0] if position else gap / n_abs[1]
-            condition = 'end_tolerance' if position else 'end_velocity_tolerance'
-    return gap, extra, condition
+    normals = np.empty((6, 2))
+    normals[:2] = np.eye(2)
+    normals[2:, 0] = -coeff[1]
+    normals[2:, 1] = coeff[0]
+    n_abs = np.abs(normals)
+    gaps = (np.abs(normals @ offset) - np.abs(normals @ coeff) @ (0.5 * (high - low))
+            - (n_abs @ tol)[:, None])  # (6 directions, 2 axes)
+    j = int(np.argmax(gaps)) // 2
+    gap = float(np.max(gaps))
+    if gap <= 0.0:  # (then the normal may be zero)
+        return gap, 0.0, 'end_tolerance'
+    position = n_abs[j, 0] * tol[1] >= n_abs[j, 1] * tol[0]
+    if position:
+        return gap, gap / n_abs[j, 0], 'end_tolerance'
+    return gap, gap / n_abs[j, 1], 'end_velocity_tolerance'
 
 
 def out_of_reach(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray,
