@@ -13,15 +13,20 @@ with ``timing='fixed'``; a goal that plan reaches gets that plan, bit for bit. O
 targets (:mod:`bcr_hop_planner.planning.targets`) and must keep the COM between
 ``min_com_height`` and ``max_com_height`` in support, and within ``max_com_offset`` of the feet
 midpoint at lift-off and at landing. The search plans ``lam = 0`` (the given timing with free
-targets), then bisects ``BISECTION_STEPS`` times on (0, 1] (and plans ``lam = 1`` if no
-midpoint was feasible): the result is the shortest feasible T of the family to within
-``1 / 2**BISECTION_STEPS`` of its span, about 0.12 s for the defaults (every candidate is a
-full plan, so each keeps the planner's guarantees: ZMP inside the feet, no pulling, landing
-within ``end_tolerance``). Five plans at most, 1-2 ms each.
+targets, on the given timing's setup), then bisects ``BISECTION_STEPS`` times over the family
+``lam = k / 2**BISECTION_STEPS`` with the QP-free reach test only
+(:func:`~bcr_hop_planner.planning.targets.reach_gap`, :func:`proved_out_of_reach`), and plans
+the first timing the test does not rule out, then the next ones until one lands. The test is
+a necessary condition, so under the bisection's assumption (a longer timing reaches at least
+as far) this is the timing a bisection with full plans finds: the shortest feasible T of the
+family to within ``1 / 2**BISECTION_STEPS`` of its span, about 0.12 s for the defaults. Every
+returned plan is a full plan, with the planner's guarantees (ZMP inside the feet, no pulling,
+landing within ``end_tolerance``). A far goal costs one setup per tested timing (~0.6 ms) and
+usually one free-target plan.
 
 A goal that no candidate reaches is rejected with the nearest reachable landing point on the
 ray from the take-off midpoint to the goal (:func:`nearest_reachable`, a bisection with the
-``lam = 1`` plan as the test).
+``lam = 1`` timing as the test: :func:`reachable`, the reach test, then the full plan).
 """
 
 from __future__ import annotations
