@@ -14,15 +14,28 @@ least squares as :func:`~bcr_hop_planner.planning.horizontal.correct_constrained
 eight numbers of x and y, with the four points inside their polygons: a strictly convex QP of
 8 variables and up to 32 inequalities, solved exactly by a primal active-set method started
 at the (feasible) reference (:func:`active_set_qp`; OSQP needed up to 0.2 s on it at 1e-10).
+
+Before any QP, :func:`reach_gap` tests whether any choice of the ZMP parameters inside the
+bounding boxes of the shrunk polygons brings the end within ``end_tolerance`` and
+``end_velocity_tolerance`` of the goal (a separating-axis test on the same affine map, tens of
+microseconds): a timing it proves out of reach cannot reach the goal, with the given targets
+or with free ones, so the auto timing skips its QPs (:func:`out_of_reach`).
 """
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
 from bcr_hop_planner.exceptions import InfeasibleGoal
+from bcr_hop_planner.planning.config import HopParams
 
 _WEIGHTS = (1.0, 4e-4, 1e-6)  # position, velocity, regulariser (as correct_constrained)
+# How far outside the shrunk polygons the bound still lets a ZMP parameter be [m]: more than
+# the feasibility error of any solution the planner accepts (1e-12 for the exact correction,
+# 1e-9 after polishing, OSQP's 1e-10).
+BOUND_SLACK = 1e-6
 
 
 def free_target_maps(pe1: np.ndarray, pe3: np.ndarray, flight: np.ndarray,
@@ -145,3 +158,113 @@ def active_set_qp(p_mat: np.ndarray, q_lin: np.ndarray, a_mat: np.ndarray, b: np
         if blocking >= 0:
             working.append(blocking)
     return None
+
+
+def _box(polygon: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) (2,) of a box holding the polygon shrunk by margin, and BOUND_SLACK more.
+
+    The shrunk convex polygon is the set of points at least ``margin`` inside every edge, so
+    it lies ``margin`` inside the bounding box of the polygon (empty shrunk set: the centre).
+    """
+    low = polygon.min(axis=0) + margin
+    high = polygon.max(axis=0) - margin
+    if np.any(low > high):
+        centre = 0.5 * (low + high)
+        low, high = np.minimum(low, centre), np.maximum(high, centre)
+    return low - BOUND_SLACK, high + BOUND_SLACK
+
+
+def reach_gap(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray, poly_land: np.ndarray,
+              margin: float, e2: float, target: np.ndarray, tolerances: tuple[float, float],
+              fixed: Optional[tuple[np.ndarray, np.ndarray]] = None,
+              ) -> tuple[float, float, str]:
+    """How far every admissible choice of the ZMP parameters stays from the goal's tolerances.
+
+    With ``end = base + jac u`` per axis (:func:`free_target_maps`) and
+    ``zmp(T) = (1 - e2) xZT + e2 xZ2``, the end (position, velocity) of one axis is affine in
+    ``v = (xZ0, zmp(T), xZ1, xZ2)`` of that axis, each of which the planner keeps inside a
+    shrunk polygon: xZ0 and xZ1 the take-off one, zmp(T) and xZ2 the landing one. Relaxed to
+    the polygons' bounding boxes (:func:`_box`), the ends of one axis fill a zonotope in the
+    (position, velocity) plane; a plan can land within tolerance only if it meets the box
+    ``target +- (end_tolerance, end_velocity_tolerance)``. Two convex polygons are disjoint
+    exactly when their projections on one of their edge normals are (the separating axis
+    theorem): the two coordinate axes and the normals of the four generators.
+
+    Args:
+        base: End state (pos, vel) x (x, y) at u = 0 (2, 2).
+        jac: d(end)/d(xZ0, xZT, xZ1, xZ2), shared by both axes (2, 4).
+        poly_take: Take-off support polygon (k, 2) [m].
+        poly_land: Landing support polygon (k, 2) [m].
+        margin: The ZMP margin [m].
+        e2: ``exp(-beta wT (T - T2))``, < 1.
+        target: Desired end state (pos, vel) x (x, y) (2, 2).
+        tolerances: (end_tolerance [m], end_velocity_tolerance [m/s]).
+        fixed: (xZ1, xZ2) when the targets are the given support centres, else None (free).
+
+    Returns:
+        (gap, extra, condition): the largest separation (> 0: no admissible choice lands
+        within the tolerances), the tolerance increase it would take along the separating
+        direction (in the unit of ``condition``), and ``'end_tolerance'`` or
+        ``'end_velocity_tolerance'``.
+    """
+    coeff = jac.copy()  # columns xZ0, zmp(T), xZ1, xZ2
+    coeff[:, 1] = jac[:, 1] / (1.0 - e2)
+    coeff[:, 3] = jac[:, 3] - jac[:, 1] * (e2 / (1.0 - e2))
+    (take_low, take_high), (land_low, land_high) = _box(poly_take, margin), _box(poly_land,
+                                                                                margin)
+    if fixed is None:
+        low = np.array([take_low, land_low, take_low, land_low])  # (4, 2 [x, y])
+        high = np.array([take_high, land_high, take_high, land_high])
+    else:
+        low = np.array([take_low, land_low, fixed[0], fixed[1]])
+        high = np.array([take_high, land_high, fixed[0], fixed[1]])
+    offset = base + coeff @ (0.5 * (low + high)) - target  # zonotope centre - box centre (2, 2)
+    tol = np.array(tolerances)
+    # directions: the coordinate axes, then the normals of the generators (shared by x and y)
+    normals = np.empty((6, 2))
+    normals[:2] = np.eye(2)
+    normals[2:, 0] = -coeff[1]
+    normals[2:, 1] = coeff[0]
+    n_abs = np.abs(normals)
+    gaps = (np.abs(normals @ offset) - np.abs(normals @ coeff) @ (0.5 * (high - low))
+            - (n_abs @ tol)[:, None])  # (6 directions, 2 axes)
+    j = int(np.argmax(gaps)) // 2
+    gap = float(np.max(gaps))
+    if gap <= 0.0:  # (then the normal may be zero)
+        return gap, 0.0, 'end_tolerance'
+    position = n_abs[j, 0] * tol[1] >= n_abs[j, 1] * tol[0]
+    if position:
+        return gap, gap / n_abs[j, 0], 'end_tolerance'
+    return gap, gap / n_abs[j, 1], 'end_velocity_tolerance'
+
+
+def out_of_reach(base: np.ndarray, jac: np.ndarray, poly_take: np.ndarray,
+                 poly_land: np.ndarray, e2: float, target: np.ndarray, params: HopParams,
+                 fixed: Optional[tuple[np.ndarray, np.ndarray]] = None,
+                 ) -> Optional[InfeasibleGoal]:
+    """The rejection of a timing that :func:`reach_gap` proves out of reach, or None.
+
+    Args:
+        base: As :func:`reach_gap`.
+        jac: As :func:`reach_gap`.
+        poly_take: As :func:`reach_gap`.
+        poly_land: As :func:`reach_gap`.
+        e2: As :func:`reach_gap`.
+        target: As :func:`reach_gap`.
+        params: The hop parameters (``zmp_margin``, ``end_tolerance``,
+            ``end_velocity_tolerance``).
+        fixed: As :func:`reach_gap`.
+    """
+    gap, extra, condition = reach_gap(
+        base, jac, poly_take, poly_land, params.zmp_margin, e2, target,
+        (params.end_tolerance, params.end_velocity_tolerance), fixed)
+    if gap <= 0.0:
+        return None
+    return InfeasibleGoal(
+        f'goal out of reach: with the ZMP {params.zmp_margin} m inside the feet no COM ends '
+        f'within end_tolerance={params.end_tolerance} m and end_velocity_tolerance='
+        f'{params.end_velocity_tolerance} m/s of the goal with T1={params.T1:.4f} s, '
+        f'T2={params.T2:.4f} s, T={params.T:.4f} s (it would take '
+        + (f'{extra:.4f} m more end_tolerance' if condition == 'end_tolerance' else
+           f'{extra:.3f} m/s more end_velocity_tolerance') + '); hop less far',
+        condition=condition, amount=extra)
