@@ -18,7 +18,7 @@
     timing_log_path: ''  # [-] benchmarks: write every tick's timing (k, lateness, compute time) as CSV to this file at shutdown; empty = off
     realtime_priority: 0  # [-] wall clock: SCHED_FIFO priority of the control thread (1-99; needs CAP_SYS_NICE or an rtprio limit); 0 = default scheduler
     lookahead: true  # [-] wall clock: a helper process computes the IK of the coming ticks ahead (outputs bit-identical to computing them in the tick, which is then mostly publishing); false = every tick computes its IK itself
-    contact_sensing: false  # [-] subscribe to left_foot_wrench and right_foot_wrench (WrenchStamped in the sole frames): the hop then lands on the measured touchdown, the landing support replanned from the measured COM; false = the plan timing alone
+    contact_sensing: true  # [-] subscribe to left_foot_wrench and right_foot_wrench (WrenchStamped in the sole frames): once sole forces arrive, the flight follows the measured COM and the hop lands on the measured touchdown, the landing support replanned from the measured COM; without wrench messages, or false, the plan timing alone
     start:
       x: 0.0  # [m] initial feet midpoint x in the world frame
       y: 0.0  # [m] initial feet midpoint y in the world frame

@@ -81,7 +81,7 @@ def test_a_bad_wrench_is_refused_with_its_reason_and_the_node_goes_on(context, f
 
 
 def test_without_contact_sensing_the_node_does_not_take_the_wrenches(context):
-    run = Lockstep(context)
+    run = Lockstep(context, overrides=[Parameter('contact_sensing', value=False)])
     try:
         pubs = publishers(run)
         run.step(20)
@@ -126,3 +126,26 @@ def test_in_wall_clock_mode_the_wrenches_are_polled_by_the_control_thread(contex
     finally:
         probe.destroy_node()
         node.destroy_node()
+
+
+def test_contact_sensing_is_on_by_default_and_without_wrenches_the_timing_lands(context):
+    """The default node subscribes to the sole wrenches; none arrive, so the hop lands on the
+    plan timing alone: the same joint states as with contact_sensing off."""
+    positions = {}
+    for sensing in (None, False):
+        run = Lockstep(context, overrides=[] if sensing is None else [
+            Parameter('contact_sensing', value=sensing)])
+        try:
+            assert run.node.config.contact_sensing == (sensing is None)
+            pubs = publishers(run)
+            run.step(5)
+            assert pubs['left'].get_subscription_count() == (1 if sensing is None else 0)
+            poses = rm.goal_poses([(0.03, 0.0, 0.0)])
+            run.send(run.goals, PoseArray(header=rm.header(0, 'world'), poses=poses),
+                     'hop_goals')
+            run.step(int(0.7 * RATE_HZ))
+            assert run.node.controller.hops_completed == 1
+            positions[sensing] = [tuple(m.position) for m in run.joint_states]
+        finally:
+            run.close()
+    assert positions[None] == positions[False]

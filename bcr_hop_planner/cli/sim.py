@@ -85,10 +85,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--sequence-scale', type=float, default=1.0, metavar='S',
                         help='multiply the landing positions of the hops by S (e.g. the ratio '
                              'of standing COM heights for a larger robot; default 1)')
-    parser.add_argument('--contact', action='store_true',
-                        help='ROS mode: publish the sole wrenches from the MuJoCo contacts and '
-                             'run the node with contact_sensing (it lands on the measured '
-                             'touchdown); default: the plan timing alone')
+    parser.add_argument('--no-contact', dest='contact', action='store_false',
+                        help='ROS mode: publish no sole wrenches and run the node without '
+                             'contact_sensing (the plan timing alone); by default the sim '
+                             'publishes the wrenches of the MuJoCo contacts and the node lands '
+                             'on the measured touchdown')
+    parser.add_argument('--contact', dest='contact', action='store_true',
+                        help='the default (kept for scripts): sole wrenches and contact_sensing')
 
 
 DEMO_NAMES = ('forward', 'backward', 'lateral', 'diagonal', 'turn', 'in place')

@@ -235,10 +235,11 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
               'coming ticks ahead (outputs bit-identical to computing them in the tick, which '
               'is then mostly publishing); false = every tick computes its IK itself',
               read_only=True),
-    ParamSpec('contact_sensing', False, '-', 'subscribe to left_foot_wrench and '
-              'right_foot_wrench (WrenchStamped in the sole frames): the hop then lands on the '
-              'measured touchdown, the landing support replanned from the measured COM; false '
-              '= the plan timing alone', read_only=True),
+    ParamSpec('contact_sensing', True, '-', 'subscribe to left_foot_wrench and '
+              'right_foot_wrench (WrenchStamped in the sole frames): once sole forces arrive, '
+              'the flight follows the measured COM and the hop lands on the measured '
+              'touchdown, the landing support replanned from the measured COM; without wrench '
+              'messages, or false, the plan timing alone', read_only=True),
     ParamSpec('start.x', 0.0, 'm', 'initial feet midpoint x in the world frame',
               -1000.0, 1000.0, True),
     ParamSpec('start.y', 0.0, 'm', 'initial feet midpoint y in the world frame',
@@ -319,7 +320,7 @@ class NodeConfig:
     realtime_priority: int = 0
     ik_weights: IkWeights = IkWeights()
     lookahead: bool = True
-    contact_sensing: bool = False
+    contact_sensing: bool = True
     robot: RobotFrames = None  # type: ignore[assignment]  # set in __post_init__
     derived: Mapping[str, float] = None  # type: ignore[assignment]  # set in __post_init__
 

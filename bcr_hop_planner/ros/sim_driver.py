@@ -245,7 +245,7 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
                 settle_time: float = 0.3, frame_rate_hz: float = 0.0, on_frame=None,
                 timeout: float = 120.0, node_ik_weights='node',
                 message_timeout: float = 10.0, clock_step_ticks: int = 5,
-                contact_sensing: bool = False, foot_poses: bool = True,
+                contact_sensing: bool = True, foot_poses: bool = True,
                 node_parameters: Optional[dict] = None) -> SimResult:
     """Hop the simulated robot through ``goals`` with the ROS planner node in the loop.
 
