@@ -10,6 +10,10 @@
 # standing COM height / 0.26 m) and the auto-timing bounds (robot/hop_bounds.py).
 /**:
   ros__parameters:
+    # the measured-flight landing of contact_sensing is tuned on the shipped robot; with it
+    # a hop of G1's demo is refused as out of reach (bcr-hop sim, 2026-12-21): G1 lands on the
+    # plan timing
+    contact_sensing: false
     urdf_path: 'example-robot-data/robots/g1_description/urdf/g1_29dof_rev_1_0.urdf'
     robot:
       # the URDF has no sole frames: add them on the ankle roll links, at the centre of the

@@ -530,6 +530,8 @@ def test_in_wall_clock_mode_the_polled_inputs_are_the_nodes_own_remapped_and_not
         assert executable == {'/robot1/estimator/com': False, '/robot1/hop_goal': False,
                               '/robot1/hop_goals': False, '/robot1/left_foot_pose': False,
                               '/robot1/right_foot_pose': False,
+                              '/robot1/left_foot_wrench': False,
+                              '/robot1/right_foot_wrench': False,
                               '/robot1/robot_description': True}
         assert sorted(name for name, _ in node.get_node_names_and_namespaces()
                       if name != 'graph_probe') == ['hopper']

@@ -22,11 +22,13 @@ from bcr_hop_planner.sim.monitor import (FALL_TILT_DEG, format_table, MAX_LANDIN
 from bcr_hop_planner.sim.mujoco_model import SimConfig, SimModel, polygon_margin, \
     support_polygon
 
-#: Measured flight / planned flight, today: the docs report 0.111-0.125 s measured against
-#: 0.100 s planned (every sim run in this file lands in 0.119-0.125 s). The band is that range
-#: widened by 1 ms each side (the 3-decimal rounding of the table); it is a measurement, not a
-#: goal: bringing the flight to +-3 % of the plan is open work.
-FLIGHT_RATIO_BAND = (1.10, 1.26)
+#: Measured flight / planned flight, today, on the plan timing alone (in-process, and the node
+#: with --no-contact): 0.110-0.1175 s against 0.100 s planned (docs/sim.md); and through the
+#: node with the sole wrenches (the default): 0.0915-0.096 s. Each band is that range widened
+#: by 1 ms each side (the 3-decimal rounding of the table); a measurement, not a goal: bringing
+#: the flight to +-3 % of the plan is open work.
+FLIGHT_RATIO_BAND = (1.09, 1.185)
+CONTACT_FLIGHT_RATIO_BAND = (0.905, 0.97)
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -49,7 +51,7 @@ def _random_configuration(robot, rng):
     return q
 
 
-def _assert_hop_passes(hop):
+def _assert_hop_passes(hop, band=FLIGHT_RATIO_BAND):
     """The acceptance criteria ``bcr-hop sim`` claims (sim/monitor.py), and today's flight."""
     label = f'hop {hop.index} ({hop.name})'
     assert hop.plan_error == '', label
@@ -57,7 +59,7 @@ def _assert_hop_passes(hop):
     assert hop.max_tilt_deg < MAX_TILT_DEG < FALL_TILT_DEG, (label, hop.max_tilt_deg)
     assert not hop.non_sole_contact, (label, hop.non_sole_geoms)
     assert hop.flight_time_measured >= MIN_FLIGHT_FRACTION * hop.flight_time_planned, label
-    low, high = FLIGHT_RATIO_BAND
+    low, high = band
     assert low * hop.flight_time_planned <= hop.flight_time_measured \
         <= high * hop.flight_time_planned, (label, hop.flight_time_measured)
     assert 0.0 <= hop.liftoff_time < hop.landing_time, label
@@ -197,7 +199,7 @@ def test_two_hops_through_the_ros_node_in_sim_time_lockstep():
     result = run_ros_sim(demo_goals()[:2], timeout=60.0)
     assert len(result.hops) == 2
     for hop in result.hops:
-        _assert_hop_passes(hop)
+        _assert_hop_passes(hop, CONTACT_FLIGHT_RATIO_BAND)
     assert result.timing['node_ticks'] == result.control_ticks
 
 
@@ -212,7 +214,7 @@ def test_the_node_replans_from_a_pushed_state_and_lands_upright():
     assert result.hops[1].start_com_velocity[1] == pytest.approx(
         push['com_velocity_after'][1], abs=0.02)
     for hop in result.hops:
-        _assert_hop_passes(hop)
+        _assert_hop_passes(hop, CONTACT_FLIGHT_RATIO_BAND)
 
 
 def test_cli_sim_json_has_the_per_hop_keys():

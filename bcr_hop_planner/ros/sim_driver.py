@@ -330,7 +330,7 @@ def run_ros_sim(goals: Sequence[tuple[str, HopGoal]], feet: FootGeometry = FootG
         loop = ClosedLoopSim(params, feet, sim_config, robot=node.controller.robot,
                              frame_rate_hz=frame_rate_hz, on_frame=on_frame, start=start)
         driver = _Driver(context, node, loop, config.world_frame, rate, message_timeout)
-        driver.publish_wrenches = bool(contact_sensing)
+        driver.publish_wrenches = bool(config.contact_sensing)  # a params file may say no
         driver.publish_foot_poses = bool(foot_poses)
         driver.wait_for_discovery()
         result = _lockstep(driver, loop, goals, params, pushes, settle_time, began, timeout,
