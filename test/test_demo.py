@@ -33,10 +33,11 @@ DEMO_COM_END_ERROR_M = 0.033e-3
 #: Planned ZMP inside the soles: "19.6-49.9 mm" [m] (the smallest margin over a hop's support).
 DEMO_MIN_ZMP_MARGIN_M = 19.6e-3
 #: Flight |L| of the demo hops with the default 'qp' IK (joint limits inside the solve, the
-#: upper-body motion cost): the turning hop's "0.0172" in test/data/golden/table.txt, to the 4
-#: decimals the table prints [kg m^2/s]. (Without the motion cost: 0.0115, with the arms at
-#: 2x their efforts; 'sr' through the output limiter gave 0.0035, outside the URDF limits.)
-DEMO_MAX_FLIGHT_L = 0.01725
+#: upper-body motion cost, the shipped hop parameters): the turning hop's "0.0296" in
+#: test/data/golden/table.txt, to the 4 decimals the table prints [kg m^2/s]. (Without the
+#: motion cost: 0.0115, with the arms at 2x their efforts; 'sr' through the output limiter
+#: gave 0.0035, outside the URDF limits.)
+DEMO_MAX_FLIGHT_L = 0.02965
 CONTROL_PERIOD_S = 1.0 / 500.0    # the demo's control rate; the flight is counted in ticks
 
 

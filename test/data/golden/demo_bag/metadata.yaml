@@ -4,18 +4,18 @@ rosbag2_bagfile_information:
   custom_data:
     bcr_hop/control_rate_hz: '500'
     bcr_hop/parameters_yaml: "com_state_max_deviation_m: 0.15\ncom_state_timeout_s:
-      0.1\ncontact_sensing: false\ncontrol_rate_hz: 500\ndiagnostics_rate_hz: 10.0\n\
+      0.1\ncontact_sensing: true\ncontrol_rate_hz: 500\ndiagnostics_rate_hz: 10.0\n\
       feet.half_separation: 0.0485\nfeet.length: 0.1\nfeet.width: 0.055\nfoot_pose_max_deviation_m:
       0.05\nfoot_pose_timeout_s: 0.1\ngoal_queue_size: 16\nhop.T: 0.5\nhop.T1: 0.2\n\
       hop.T2: 0.3\nhop.beta: 1.5\nhop.end_tolerance: 0.002\nhop.end_velocity_tolerance:
       0.05\nhop.fz_margin: 0.5\nhop.fz_window: 0.25\nhop.gravity: 9.8\nhop.landing_correction:
-      true\nhop.lift_height: 0.02\nhop.liftoff_force: 0.0\nhop.max_com_height: 0.288\n\
+      true\nhop.lift_height: 0.01\nhop.liftoff_force: 0.0\nhop.max_com_height: 0.288\n\
       hop.max_com_offset: 0.089\nhop.max_flight_apex: 0.045\nhop.max_ground_change:
       0.05\nhop.max_hop_distance: 0.06\nhop.max_landing_duration: 0.4\nhop.max_takeoff_duration:
       0.4\nhop.max_yaw_change: 0.8\nhop.min_com_height: 0.2\nhop.q: [1.0, 2.0, 0.2,
       0.1]\nhop.reference_blend: 0.1\nhop.reference_blend_max_offset: 0.001\nhop.reference_blend_max_velocity:
-      0.05\nhop.rkg_steps_per_phase: 100\nhop.timing: auto\nhop.touchdown_force: 0.0\n\
-      hop.vertical_mode: default\nhop.z1: 0.27\nhop.z2: 0.28\nhop.zT: 0.27\nhop.zmp_margin:
+      0.05\nhop.rkg_steps_per_phase: 100\nhop.timing: auto\nhop.touchdown_force: 30.0\n\
+      hop.vertical_mode: default\nhop.z1: 0.25\nhop.z2: 0.255\nhop.zT: 0.25\nhop.zmp_margin:
       0.005\nhop.zmp_mode: constrained\nik.acceleration_limit: 5000.0\nik.active_set_passes:
       12\nik.angular_momentum: 10.0\nik.braking_fraction: 0.5\nik.com: 10.0\nik.com_tolerance:
       1.0e-06\nik.damping: 1.0e-06\nik.feet: 10.0\nik.limit_passes: 3\nik.max_iterations:
@@ -23,9 +23,11 @@ rosbag2_bagfile_information:
       1.0e-06\nik.sole_tolerance: 1.0e-06\nik.step_tolerance: 1.0e-05\nik.trunk_attitude:
       0.01\nik.upper_body_motion_cost: 0.0003\nik.velocity_limits: false\nlimit_output:
       true\nlookahead: true\nplan_ahead_s: 0.01\nrealtime_priority: 0\nrobot.characteristic_length:
-      0.0\nrobot.left_sole_frame: l_sole\nrobot.right_sole_frame: r_sole\nrobot.trunk_frame:
-      torso\nstart.com_height: 0.26\nstart.x: 0.0\nstart.y: 0.0\nstart.yaw: 0.0\n\
-      timing_log_path: ''\nurdf_path: ''\nworld_frame: world\n"
+      0.0\nrobot.left_sole_frame: l_sole\nrobot.left_sole_parent: ''\nrobot.locked_joints:
+      ''\nrobot.reference_posture: ''\nrobot.right_sole_frame: r_sole\nrobot.right_sole_parent:
+      ''\nrobot.sole_offset_xyz: [0.0, 0.0, 0.0]\nrobot.trunk_frame: torso\nstart.com_height:
+      0.26\nstart.x: 0.0\nstart.y: 0.0\nstart.yaw: 0.0\ntiming_log_path: ''\nurdf_path:
+      ''\nworld_frame: world\n"
     bcr_hop/recorded_by: bcr-hop demo
   duration:
     nanoseconds: 1300000000
