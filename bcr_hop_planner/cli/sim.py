@@ -16,7 +16,11 @@ exits 0 when every hop met the acceptance criteria of issue 7, 1 otherwise.
 ``config/g1.yaml``; its robot, sole frames and derived values, docs/robots.md), the MuJoCo
 model from the same URDF with its meshes, sole boxes on its sole frames, its effort limits and
 PD gains scaled to it (:func:`bcr_hop_planner.sim.mujoco_model.scaled_sim_config`);
-``--sequence-scale`` multiplies the hops' landing positions. Bounces and torque
+``--sequence-scale`` multiplies the hops' landing positions.
+
+Robustness (docs/sim.md): ``--servo-gain-scale S`` multiplies every joint's PD gains (kp and kd
+together), ``--mujoco-default-contact`` leaves every sole contact parameter at MuJoCo's
+default instead of the model's 5 ms contact. Bounces and torque
 saturation are reported against their thresholds (``notes``) but do not fail a run.
 """
 
@@ -92,6 +96,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'on the measured touchdown')
     parser.add_argument('--contact', dest='contact', action='store_true',
                         help='the default (kept for scripts): sole wrenches and contact_sensing')
+    parser.add_argument('--servo-gain-scale', type=float, default=1.0, metavar='S',
+                        help='multiply the PD gains of every joint (kp and kd together) by S, '
+                             'in [0.1, 10] (default 1): a softer or stiffer servo than the '
+                             "model's")
+    parser.add_argument('--mujoco-default-contact', action='store_true',
+                        help="MuJoCo's default contact parameters (solref 0.02 s, default "
+                             'solimp, condim 3, pyramidal cone, impratio 1) instead of the '
+                             "model's (solref 5 ms, condim 4, elliptic cone, impratio 10)")
 
 
 DEMO_NAMES = ('forward', 'backward', 'lateral', 'diagonal', 'turn', 'in place')
@@ -197,6 +209,22 @@ def _robot_setup(args) -> dict:
     return {'values': values, 'config': config, 'robot': robot, 'sim_config': sim_config}
 
 
+def _sim_config(args, setup: dict):
+    """The physics and servo settings: the robot's, then --servo-gain-scale and the contact."""
+    from dataclasses import replace
+
+    from bcr_hop_planner.exceptions import ConfigError
+    from bcr_hop_planner.sim.sim_config import MAX_GAIN_SCALE, MIN_GAIN_SCALE, SimConfig
+
+    scale = args.servo_gain_scale
+    if not math.isfinite(scale) or not MIN_GAIN_SCALE <= scale <= MAX_GAIN_SCALE:
+        raise ConfigError(f'--servo-gain-scale must be in [{MIN_GAIN_SCALE}, '
+                          f'{MAX_GAIN_SCALE}], got {scale}')
+    config = setup.get('sim_config', SimConfig())
+    return replace(config, gain_scale=float(scale),
+                   mujoco_default_contact=bool(args.mujoco_default_contact))
+
+
 def _sim_weights(setup: dict):
     """The IK weights of the simulation: the shipped defaults, then the params file's."""
     from dataclasses import replace
@@ -217,26 +245,27 @@ def run(args: argparse.Namespace) -> int:
     goals = _goals(args)
     pushes = _pushes(args, goals)
     setup = _robot_setup(args)
+    sim_config = _sim_config(args, setup)
     frame_rate = 100.0 if args.render else 0.0
     wall_start = time.perf_counter()   # wall time only to report the real-time factor
     if args.no_ros:
         from bcr_hop_planner.sim.closed_loop import run_closed_loop
         weights = _sim_weights(setup) if setup else None
-        extra = {}
+        extra = {'sim_config': sim_config}
         if setup:
             config = setup['config']
-            extra = {'params': config.params, 'feet': config.feet, 'start': config.start,
-                     'robot': setup['robot'], 'sim_config': setup['sim_config']}
+            extra.update(params=config.params, feet=config.feet, start=config.start,
+                         robot=setup['robot'])
         result = run_closed_loop(goals, pushes=pushes, frame_rate_hz=frame_rate,
                                  ik_weights=weights, **extra)
         mode = 'in-process planner + IK (--no-ros)'
     else:
         from bcr_hop_planner.ros.sim_driver import run_ros_sim
         weights = 'node'
-        extra = {}
+        extra = {'sim_config': sim_config}
         if setup:
             weights = _sim_weights(setup)
-            extra = {'node_parameters': setup['values'], 'sim_config': setup['sim_config']}
+            extra['node_parameters'] = setup['values']
         result = run_ros_sim(goals, pushes=pushes, frame_rate_hz=frame_rate,
                              timeout=(args.timeout if args.timeout is not None
                                       else 120.0 + 10.0 * len(goals)),
@@ -252,13 +281,18 @@ def run(args: argparse.Namespace) -> int:
                         'derived': dict(setup['config'].derived),
                         'sequence_scale': args.sequence_scale}
     out['mode'] = 'no-ros' if args.no_ros else 'ros'
+    out['servo_gain_scale'] = sim_config.gain_scale
+    out['contact_model'] = 'mujoco_default' if sim_config.mujoco_default_contact else 'model'
     out['wall_time'] = wall
     out['real_time_factor'] = result.sim_time / wall if wall > 0.0 else math.nan
     if args.render:
-        out['render'] = _render(result, args.render, setup)
+        out['render'] = _render(result, args.render, setup, sim_config)
     if args.json:
         print(json.dumps(_finite_or_null(out), indent=1, allow_nan=False))
     else:
+        if sim_config.gain_scale != 1.0 or sim_config.mujoco_default_contact:
+            mode += (f'; servo gains x{sim_config.gain_scale:g}, '
+                     f'{out["contact_model"].replace("_", " ")} contact')
         print(f'bcr-hop sim: {mode}; {len(result.hops)} hops, {result.sim_time:.2f} s simulated '
               f'in {wall:.2f} s wall ({out["real_time_factor"]:.1f}x real time)')
         if result.timing:
@@ -303,14 +337,14 @@ def _reported(hops) -> list[str]:
 GIF_MAX_BYTES = 1_500_000
 
 
-def _render(result, path: str, setup: dict) -> dict:
+def _render(result, path: str, setup: dict, sim_config) -> dict:
     """Write the GIF (4x slow motion); fewer colours, then fewer frames, until it is small."""
     from bcr_hop_planner.robot.model import default_robot
     from bcr_hop_planner.sim.mujoco_model import SimModel
     from bcr_hop_planner.sim.render import render_frames, write_gif
 
-    sim = SimModel(setup['robot'], setup['sim_config'], setup['config'].feet) if setup \
-        else SimModel(default_robot())
+    sim = SimModel(setup['robot'], sim_config, setup['config'].feet) if setup \
+        else SimModel(default_robot(), sim_config)
     images = render_frames(sim, result.frames_qpos, width=240, height=180)
     snapshot_hz = result.frame_rate_hz
     for colors, stride in ((64, 1), (40, 1), (64, 2), (40, 2), (32, 3)):

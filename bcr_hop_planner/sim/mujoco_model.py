@@ -7,8 +7,10 @@ MuJoCo compiles the URDF itself (:meth:`mujoco.MjSpec.from_string`): the robot's
 the spec: a free joint on the root link (floating base), a floor plane, one box per sole
 (``FootGeometry`` length x width, its bottom face on the sole frame of the pinocchio model,
 with friction), and per actuated joint a position actuator (``kp``) plus a velocity actuator
-(``kd``) and a torque actuator (feed-forward), whose sum can be clamped to the URDF effort
-limit (``SimConfig.effort_scale``). The controller runs at
+(``kd``), both times ``SimConfig.gain_scale``, and a torque actuator (feed-forward), whose sum
+can be clamped to the URDF effort limit (``SimConfig.effort_scale``). The sole contacts use the
+model's stiffness (``SimConfig.contact_timeconst``), or every contact parameter at MuJoCo's
+default (``SimConfig.mujoco_default_contact``). The controller runs at
 ``SimConfig.control_rate_hz`` with ``SimConfig.substeps`` physics steps per control period.
 
 Collision filter: the robot's geoms collide with the floor only (no self-collision). Every
@@ -131,8 +133,9 @@ class SimModel:
         spec.option.timestep = config.timestep
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         spec.option.gravity = [0.0, 0.0, -config.gravity]
-        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-        spec.option.impratio = 10.0
+        if not config.mujoco_default_contact:   # else MuJoCo's: pyramidal, impratio 1
+            spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+            spec.option.impratio = 10.0
         root = spec.worldbody.first_body()
         if root is None:
             raise ModelError('the URDF has no link that MuJoCo turns into a body')
@@ -176,8 +179,9 @@ class SimModel:
                 pos=centre, quat=_quat_wxyz(rotation), rgba=[0.9, 0.35, 0.2, 1.0],
                 mass=0.0)
             box.friction = [config.friction, config.torsional_friction, 1e-4]
-            box.solref = [config.contact_timeconst, config.contact_dampratio]
-            box.condim = 4
+            if not config.mujoco_default_contact:   # else MuJoCo's solref, solimp, condim 3
+                box.solref = [config.contact_timeconst, config.contact_dampratio]
+                box.condim = 4
             box.priority = 1
         for geom in spec.geoms:
             if geom.name == FLOOR_NAME:
@@ -203,6 +207,7 @@ class SimModel:
             elif name in ankle_joints:
                 kp = config.ankle_kp or kp
                 kd = config.ankle_kd or kd
+            kp, kd = config.gain_scale * kp, config.gain_scale * kd
             joint = spec.joint(name)
             if joint is None:
                 raise ModelError(f'joint {name!r} of the pinocchio model is missing in MuJoCo')

@@ -16,6 +16,11 @@ import numpy as np
 from bcr_hop_planner.exceptions import ConfigError
 
 
+#: Range of :attr:`SimConfig.gain_scale` (a servo 10 times softer or stiffer) [-].
+MIN_GAIN_SCALE = 0.1
+MAX_GAIN_SCALE = 10.0
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Physics and actuator settings of the simulated robot.
@@ -48,6 +53,15 @@ class SimConfig:
             limit, replacing ``kp`` and the ankle gains [1/rad]; 0: uniform ``kp``.
         kd_per_kp: With ``kp_per_effort``: every joint's velocity gain is this times its
             position gain (a damping time constant) [s].
+        gain_scale: Multiplies the position and the velocity gain of every joint, after
+            ``kp``/``kd``, the ankle gains or ``kp_per_effort`` chose them: a stiffer (> 1) or
+            softer (< 1) servo whose kd / kp stays the same [-], in
+            [MIN_GAIN_SCALE, MAX_GAIN_SCALE].
+        mujoco_default_contact: True: every contact parameter is MuJoCo's default (solref
+            (0.02 s, 1), solimp (0.9, 0.95, 0.001, 0.5, 2), condim 3, pyramidal cone,
+            impratio 1) instead of this model's (solref (``contact_timeconst``,
+            ``contact_dampratio``), condim 4 with ``torsional_friction``, elliptic cone,
+            impratio 10); the friction coefficient stays ``friction``.
     """
 
     control_rate_hz: float = 500.0
@@ -69,6 +83,8 @@ class SimConfig:
     first_order_hold: bool = True
     kp_per_effort: float = 0.0
     kd_per_kp: float = 0.0
+    gain_scale: float = 1.0
+    mujoco_default_contact: bool = False
 
     def __post_init__(self) -> None:
         """Validate every field; raise ConfigError naming the first bad one."""
@@ -82,9 +98,15 @@ class SimConfig:
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0.0:
                 raise ConfigError(f'SimConfig.{name} must be finite and >= 0, got {value!r}')
-        if not isinstance(self.first_order_hold, (bool, np.bool_)):
-            raise ConfigError(f'SimConfig.first_order_hold must be a bool, got '
-                              f'{self.first_order_hold!r}')
+        for name in ('first_order_hold', 'feedforward', 'mujoco_default_contact'):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ConfigError(f'SimConfig.{name} must be a bool, got '
+                                  f'{getattr(self, name)!r}')
+        scale = self.gain_scale
+        if isinstance(scale, bool) or not isinstance(scale, (int, float, np.floating)) \
+                or not MIN_GAIN_SCALE <= float(scale) <= MAX_GAIN_SCALE:
+            raise ConfigError(f'SimConfig.gain_scale must be a number in [{MIN_GAIN_SCALE}, '
+                              f'{MAX_GAIN_SCALE}], got {scale!r}')
         if isinstance(self.substeps, bool) or int(self.substeps) != self.substeps \
                 or self.substeps < 1:
             raise ConfigError(f'SimConfig.substeps must be an integer >= 1, got {self.substeps!r}')
