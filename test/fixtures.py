@@ -3,8 +3,10 @@ documented whole-body figures of the paper example."""
 
 from __future__ import annotations
 
+from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass
 import importlib.metadata
+import io
 import math
 
 import numpy as np
@@ -141,3 +143,15 @@ def assert_wholebody_documented(summary: dict, key: str) -> None:
     low = (value - half_digit) * (1.0 - PLATFORM_MARGIN)
     high = (value + half_digit) * (1.0 + PLATFORM_MARGIN)
     assert low <= summary[key] <= high, (key, summary[key], (low, high))
+
+
+def run_cli(*argv: str) -> tuple[int, str, str]:
+    """Run ``bcr-hop ARGV`` in-process; return (exit code, stdout, stderr)."""
+    from bcr_hop_planner.cli.main import main
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            code = main(list(argv))
+        except SystemExit as exn:     # argparse errors
+            code = exn.code
+    return code, out.getvalue(), err.getvalue()

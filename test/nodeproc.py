@@ -40,3 +40,23 @@ def wait_for_lookahead(process, timeout_s: float = 60.0) -> None:
     while process.state == 'starting' and time.monotonic() < deadline:
         time.sleep(0.05)
     assert process.state == 'running', process.state
+
+
+def lookahead_feeder(process, dt: float):
+    """Return ``feed(controller, k)``: after tick ``k``, hand the controller what the
+    ``LookaheadProcess`` answered (waiting up to 0.5 s, a hop is re-planned first) and, when the
+    process is idle, submit the next 20 ticks past the controller's lookahead depth."""
+    def feed(controller, k: int) -> None:
+        for _ in range(50):
+            entries = process.poll()
+            if entries is not None or not process.busy:
+                break
+            time.sleep(0.01)
+        if entries:
+            controller.add_lookahead(entries)
+        if not process.busy:
+            request = controller.lookahead_request(
+                [(k + 1 + controller.lookahead_depth + i) * dt for i in range(20)])
+            if request is not None:
+                process.submit(request, controller.robot)
+    return feed

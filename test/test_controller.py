@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import math
-import time
 
-from nodeproc import wait_for_lookahead
+from nodeproc import lookahead_feeder, wait_for_lookahead
 import numpy as np
 import pytest
 
@@ -527,19 +526,7 @@ def test_the_lookahead_process_gives_bit_identical_outputs(robot):
     process = LookaheadProcess(make(robot)._ik_weights)
     wait_for_lookahead(process)
 
-    def feed(controller, k):
-        for _ in range(50):  # wait up to 0.5 s for the answer (a hop is re-planned first)
-            entries = process.poll()
-            if entries is not None or not process.busy:
-                break
-            time.sleep(0.01)
-        if entries:
-            controller.add_lookahead(entries)
-        if not process.busy:
-            request = controller.lookahead_request(
-                [(k + 1 + controller.lookahead_depth + i) * DT for i in range(20)])
-            if request is not None:
-                process.submit(request, controller.robot)
+    feed = lookahead_feeder(process, DT)
 
     try:
         plain = lookahead_scenario(make(robot, plan_ahead_s=0.05))

@@ -323,9 +323,8 @@ def test_soles_measured_in_the_air_at_the_launch_are_not_used(robot):
 def test_the_lookahead_process_replans_hops_from_measured_soles_bit_identically(robot):
     """The node's lookahead child re-plans each hop from its inputs, the foothold shift
     included: the outputs are bit-identical to computing every tick in place."""
-    import time
 
-    from nodeproc import wait_for_lookahead
+    from nodeproc import lookahead_feeder, wait_for_lookahead
     from test_controller import _tick_fingerprint
 
     from bcr_hop_planner.control.lookahead import LookaheadProcess
@@ -356,19 +355,7 @@ def test_the_lookahead_process_replans_hops_from_measured_soles_bit_identically(
     process = LookaheadProcess(HopController(robot)._ik_weights)
     wait_for_lookahead(process)
 
-    def feed(controller, k):
-        for _ in range(50):
-            entries = process.poll()
-            if entries is not None or not process.busy:
-                break
-            time.sleep(0.01)
-        if entries:
-            controller.add_lookahead(entries)
-        if not process.busy:
-            request = controller.lookahead_request(
-                [(k + 1 + controller.lookahead_depth + i) * DT for i in range(20)])
-            if request is not None:
-                process.submit(request, controller.robot)
+    feed = lookahead_feeder(process, DT)
 
     settings = ControllerSettings(RATE_HZ, plan_ahead_s=0.05)
     try:

@@ -15,11 +15,10 @@ the passing side, the day the landing work makes it pass.
 
 from __future__ import annotations
 
-import io
 import json
-from contextlib import redirect_stderr, redirect_stdout
 import math
 
+from fixtures import run_cli
 import numpy as np
 import pytest
 
@@ -45,17 +44,6 @@ SETTINGS = {
     'double gains': SimConfig(gain_scale=2.0),
     'default contact': SimConfig(mujoco_default_contact=True),
 }
-
-
-def _cli(*argv: str) -> tuple[int, str, str]:
-    from bcr_hop_planner.cli.main import main
-    out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except SystemExit as exn:     # argparse errors
-            code = exn.code
-    return code, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope='module')
@@ -125,7 +113,7 @@ def test_the_default_contact_is_mujocos_and_the_models_is_its_own(robot):
 
 @pytest.mark.parametrize('value', ['0', 'nan', '20', '-2'])
 def test_a_bad_servo_gain_scale_option_exits_2_with_a_message(value):
-    code, out, err = _cli('sim', '--no-ros', '--servo-gain-scale', value)
+    code, out, err = run_cli('sim', '--no-ros', '--servo-gain-scale', value)
     assert code == 2 and out == ''
     assert f'--servo-gain-scale must be in [{MIN_GAIN_SCALE}, {MAX_GAIN_SCALE}]' in err
     assert 'Traceback' not in err
@@ -137,12 +125,12 @@ def test_the_options_reach_the_simulation_and_its_json():
     argv = ['sim', '--servo-gain-scale', '2', '--mujoco-default-contact']
     config = _sim_config(build_parser(argv).parse_args(argv), {})
     assert config == SimConfig(gain_scale=2.0, mujoco_default_contact=True)
-    code, out, _ = _cli('sim', '--no-ros', '--hops', '1', '--json', '--servo-gain-scale', '0.5',
+    code, out, _ = run_cli('sim', '--no-ros', '--hops', '1', '--json', '--servo-gain-scale', '0.5',
                         '--mujoco-default-contact')
     report = json.loads(out)
     assert report['servo_gain_scale'] == 0.5 and report['contact_model'] == 'mujoco_default'
     assert code == (0 if report['passed'] else 1) and len(report['hops']) == 1
-    code, out, _ = _cli('sim', '--no-ros', '--hops', '1', '--json')
+    code, out, _ = run_cli('sim', '--no-ros', '--hops', '1', '--json')
     report = json.loads(out)
     assert report['servo_gain_scale'] == 1.0 and report['contact_model'] == 'model'
 

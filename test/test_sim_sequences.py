@@ -7,11 +7,10 @@ node.
 
 from __future__ import annotations
 
-import io
 import json
 import math
-from contextlib import redirect_stderr, redirect_stdout
 
+from fixtures import run_cli
 import numpy as np
 import pytest
 
@@ -27,17 +26,6 @@ from bcr_hop_planner.sim.monitor import (  # noqa: E402 - after the mujoco skip
     torque_saturated_fraction)
 
 DT = 0.0005   # the simulator's physics step [s]
-
-
-def _cli(*argv: str) -> tuple[int, str, str]:
-    from bcr_hop_planner.cli.main import main
-    out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except SystemExit as exn:     # argparse errors
-            code = exn.code
-    return code, out.getvalue(), err.getvalue()
 
 
 # ---- random sequences ------------------------------------------------------------------------
@@ -201,7 +189,7 @@ def test_bounces_and_saturation_are_reported_not_failures():
     (['--push-every', '2', '--push-speed', 'inf'], '--push-speed must be in'),
 ])
 def test_bad_sequence_options_exit_2_with_a_message(argv, message):
-    code, out, err = _cli('sim', '--no-ros', *argv)
+    code, out, err = run_cli('sim', '--no-ros', *argv)
     assert code == 2 and out == ''
     assert message in err and 'Traceback' not in err
 
@@ -249,7 +237,7 @@ def test_the_ros_sim_splits_the_goals_at_every_push():
 
 
 def test_a_short_random_run_through_the_ros_node_reports_the_new_keys():
-    code, out, err = _cli('sim', '--sequence', 'random', '--seed', '1', '--hops', '3',
+    code, out, err = run_cli('sim', '--sequence', 'random', '--seed', '1', '--hops', '3',
                           '--json', '--timeout', '90')
     report = json.loads(out)
     assert len(report['hops']) == 3, report['failures']
