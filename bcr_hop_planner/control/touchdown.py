@@ -137,9 +137,7 @@ class TouchdownSwitch:
         if self.monitor.any_contact(t):
             return self._land(t, s, hops, original, estimate, 'measured touchdown')
         if s >= p.T2 - TIME_EPSILON_S and not isinstance(plan, LateFlight):
-            hops.plan = LateFlight(original, self.max_late_s)
-            hops.plan_serial = next(self._serials)
-            self._serial = hops.plan_serial
+            self._serial = adopt_plan(hops, LateFlight(original, self.max_late_s), self._serials)
             return f'no touchdown at T2={p.T2:.3f} s: the flight goes on', ''
         if isinstance(plan, LateFlight) and s >= p.T2 + self.max_late_s - TIME_EPSILON_S:
             self.late_timeouts += 1
@@ -164,9 +162,7 @@ class TouchdownSwitch:
             replan = replan_landing(original, max(s, p.T1 + 2 * TIME_EPSILON_S), com)
         except BcrError as exn:
             return f'{why} at t={s:.4f} s, landing not replanned (kept the plan): {exn}', ''
-        hops.plan = replan
-        hops.plan_serial = next(self._serials)
-        self._serial = hops.plan_serial
+        self._serial = adopt_plan(hops, replan, self._serials)
         self.touchdowns += why == 'measured touchdown'
         limited = (f'; the soles limit the ZMP: ends {1e3 * replan.end_error_m:.1f} mm off'
                    if replan.zmp_limited else '')
@@ -188,6 +184,13 @@ class TouchdownSwitch:
         return (f'no lift-off measured {self.monitor.settings.liftoff_grace_s:.3f} s after '
                 f'T1={original.params.T1:.3f} s: the hop is aborted, standing on the take-off '
                 f'feet'), 'liftoff_failed'
+
+
+def adopt_plan(hops: Any, plan: Any, serials: count) -> int:
+    """Make ``plan`` the hop in flight of ``hops`` under a new serial; return the serial."""
+    hops.plan = plan
+    hops.plan_serial = next(serials)
+    return hops.plan_serial
 
 
 class FlightCorrection:
@@ -247,11 +250,7 @@ class FlightCorrection:
             return ''
         corrected = MeasuredFlight(plan, s_measured, dp, dv, s, min(self.blend_s, room),
                                    self.approach)
-        self._adopt(hops, corrected)
+        adopt_plan(hops, corrected, self._serials)
         self.corrections += 1
         return (f'flight measured at t={s_measured:.4f} s: COM {1e3 * dp[2]:+.2f} mm, '
                 f'{dv[2]:+.3f} m/s (z) off the plan; the flight reference follows it')
-
-    def _adopt(self, hops: Any, plan: Any) -> None:
-        hops.plan = plan
-        hops.plan_serial = next(self._serials)
