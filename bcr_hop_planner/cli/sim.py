@@ -225,17 +225,6 @@ def _sim_config(args, setup: dict):
                    mujoco_default_contact=bool(args.mujoco_default_contact))
 
 
-def _sim_weights(setup: dict):
-    """The IK weights of the simulation: the shipped defaults, then the params file's."""
-    from dataclasses import replace
-
-    from bcr_hop_planner.robot.ik import IkWeights
-    weights = IkWeights()
-    given = {name[len('ik.'):]: value for name, value in setup.get('values', {}).items()
-             if name.startswith('ik.')}
-    return replace(weights, **given) if given else weights
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; print the table or JSON; 0 if every hop passed."""
     if args.render:
@@ -250,7 +239,7 @@ def run(args: argparse.Namespace) -> int:
     wall_start = time.perf_counter()   # wall time only to report the real-time factor
     if args.no_ros:
         from bcr_hop_planner.sim.closed_loop import run_closed_loop
-        weights = _sim_weights(setup) if setup else None
+        weights = setup['config'].ik_weights if setup else None
         extra = {'sim_config': sim_config}
         if setup:
             config = setup['config']
@@ -264,7 +253,7 @@ def run(args: argparse.Namespace) -> int:
         weights = 'node'
         extra = {'sim_config': sim_config}
         if setup:
-            weights = _sim_weights(setup)
+            weights = setup['config'].ik_weights  # the file's ik.* on the defaults
             extra['node_parameters'] = setup['values']
         result = run_ros_sim(goals, pushes=pushes, frame_rate_hz=frame_rate,
                              timeout=(args.timeout if args.timeout is not None

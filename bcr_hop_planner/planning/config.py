@@ -11,7 +11,7 @@ accelerations [m/s^2], angles [rad], times [s] measured from the start of the ho
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 import math
 from typing import Any, Mapping
 
@@ -476,5 +476,4 @@ SHIPPED_HOP_PARAMS: Mapping[str, float] = {
 
 def shipped_hop_params() -> HopParams:
     """Return ``HopParams`` with the node's shipped values (:data:`SHIPPED_HOP_PARAMS`)."""
-    from dataclasses import replace
     return replace(HopParams(), **SHIPPED_HOP_PARAMS)
