@@ -44,7 +44,7 @@ import numpy as np
 
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.planning.config import ComState, FootPose
-from bcr_hop_planner.planning.feet import wrap_angle
+from bcr_hop_planner.planning.feet import blend, wrap_angle
 from bcr_hop_planner.planning.sample import PlanSample
 
 _J = np.array([[0.0, -1.0], [1.0, 0.0]])  # d R(theta) / d theta = J R(theta)
@@ -64,12 +64,8 @@ def fade(t: float, duration_s: float) -> tuple[float, float, float]:
     r"""``(s, s', s'')`` of :math:`s(t) = \sigma(t / \tau)`: 1 at 0, 0 from ``duration_s`` on."""
     if t >= duration_s:
         return 0.0, 0.0, 0.0
-    u = max(t, 0.0) / duration_s
-    u2 = u * u
-    s = 1.0 - u2 * u * (10.0 - 15.0 * u + 6.0 * u2)
-    ds = -30.0 * u2 * (1.0 - u) ** 2 / duration_s
-    dds = -60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (duration_s * duration_s)
-    return s, ds, dds
+    rise, d_rise, dd_rise = blend(max(t, 0.0) / duration_s)
+    return 1.0 - rise, -d_rise / duration_s, -dd_rise / (duration_s * duration_s)
 
 
 @dataclass(frozen=True)

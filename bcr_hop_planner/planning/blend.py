@@ -39,6 +39,7 @@ import numpy as np
 
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.planning.config import as_vector, ComState, HopParams
+from bcr_hop_planner.planning.feet import blend as quintic_blend
 from bcr_hop_planner.planning.horizontal import polygon_halfplanes
 
 
@@ -71,11 +72,8 @@ class ReferenceBlend:
         if t >= tau:
             zero = np.zeros(3)
             return zero, zero.copy(), zero.copy()
-        s = max(t, 0.0) / tau
-        s2, s3 = s * s, s * s * s
-        sigma = 1.0 - s3 * (10.0 - 15.0 * s + 6.0 * s2)
-        d_sigma = -30.0 * s2 * (1.0 - s) ** 2 / tau
-        dd_sigma = -60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (tau * tau)
+        rise, d_rise, dd_rise = quintic_blend(max(t, 0.0) / tau)
+        sigma, d_sigma, dd_sigma = 1.0 - rise, -d_rise / tau, -dd_rise / (tau * tau)
         poly = self.position_offset + self.velocity_offset * max(t, 0.0)
         velocity = self.velocity_offset
         return (poly * sigma, velocity * sigma + poly * d_sigma,

@@ -39,6 +39,7 @@ import numpy as np
 
 from bcr_hop_planner.exceptions import ConfigError
 from bcr_hop_planner.planning.config import ComState, StartState
+from bcr_hop_planner.planning.feet import blend
 from bcr_hop_planner.planning.horizontal import polygon_halfplanes
 from bcr_hop_planner.planning.sample import PlanSample, sole_transform
 from bcr_hop_planner.planning.vertical import plan_landing_vertical, poly_eval, poly_grid
@@ -360,13 +361,8 @@ def flight_sample(plan: Any, t: float) -> PlanSample:
 
 
 def _smoothstep(x: float) -> tuple[float, float, float]:
-    """Quintic smoothstep on [0, 1] and its first two derivatives in x (0 and 1 outside)."""
-    if x <= 0.0:
-        return 0.0, 0.0, 0.0
-    if x >= 1.0:
-        return 1.0, 0.0, 0.0
-    return (x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x), 30.0 * x * x * (1.0 - x) ** 2,
-            60.0 * x * (1.0 - x) * (1.0 - 2.0 * x))
+    """The sole swing's quintic blend (``feet.blend``), held at 0 before 0 and at 1 after 1."""
+    return blend(min(max(x, 0.0), 1.0))
 
 
 class MeasuredFlight:
